@@ -1,0 +1,125 @@
+//! Forward kinematics (problem 1): every DH frame, the stylus and the camera.
+
+use crate::math::{sin_cos, sin_cos_exact};
+use crate::model::{ArmModel, DhRow, Joints, Pose};
+use nalgebra::{Matrix3, Rotation3, Translation3};
+
+/// The transform of one DH row at joint value `q`: `Rz(q + offset) Tz(d) Tx(a) Rx(alpha)`.
+#[inline]
+#[must_use]
+pub fn dh_transform(row: &DhRow, q: f64) -> Pose {
+    let (st, ct) = sin_cos(q + row.theta_offset);
+    let (sa, ca) = sin_cos_exact(row.alpha);
+    let r = Matrix3::new(
+        ct,
+        -st * ca,
+        st * sa, //
+        st,
+        ct * ca,
+        -ct * sa, //
+        0.0,
+        sa,
+        ca,
+    );
+    Pose::from_parts(
+        Translation3::new(row.a * ct, row.a * st, row.d),
+        Rotation3::from_matrix_unchecked(r),
+    )
+}
+
+/// Every frame of the arm at one configuration: `frames[i]` is T0i (frame i in the base
+/// frame), i = 0..4, with `frames[0]` the identity. Compute once, then pass to the
+/// Jacobian and statics functions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kinematics {
+    /// The configuration, rad.
+    pub q: Joints,
+    /// T00..T04.
+    pub frames: [Pose; 5],
+}
+
+impl Kinematics {
+    /// T04, the pose of DH frame 4 (the stylus tip of the DTU arm).
+    #[must_use]
+    pub fn tip(&self) -> &Pose {
+        &self.frames[4]
+    }
+
+    /// The stylus pose T0,tool = T04 * tool.
+    #[must_use]
+    pub fn stylus(&self, model: &ArmModel) -> Pose {
+        self.frames[4] * model.tool
+    }
+
+    /// The camera pose T05 = T04 * T45.
+    #[must_use]
+    pub fn camera(&self, model: &ArmModel) -> Pose {
+        self.frames[4] * model.camera
+    }
+
+    /// The camera's optical frame in the base frame (OpenCV convention: z along the
+    /// optical axis, x right, y down the image).
+    #[must_use]
+    pub fn camera_optical(&self, model: &ArmModel) -> Pose {
+        let mut p = self.camera(model);
+        p.rotation *= model.camera_optical;
+        p
+    }
+
+    /// The stylus pitch in the arm's vertical plane, rad: the angle of x4 above the
+    /// horizontal (`q2 + q3 + q4` for the DTU arm).
+    #[must_use]
+    pub fn pitch(&self) -> f64 {
+        let x4 = self.frames[4].rotation.matrix().column(0);
+        crate::math::atan2(x4[2], crate::math::hypot(x4[0], x4[1]))
+    }
+}
+
+/// Forward kinematics of every frame.
+#[must_use]
+pub fn forward(model: &ArmModel, q: &Joints) -> Kinematics {
+    let mut frames = [Pose::identity(); 5];
+    frames[1] = dh_transform(&model.dh[0], q[0]);
+    for i in 1..4 {
+        frames[i + 1] = frames[i] * dh_transform(&model.dh[i], q[i]);
+    }
+    Kinematics { q: *q, frames }
+}
+
+/// The stylus pose T40 of problem 1 (with the model's tool transform applied).
+#[must_use]
+pub fn stylus_pose(model: &ArmModel, q: &Joints) -> Pose {
+    forward(model, q).stylus(model)
+}
+
+/// The camera pose T50 of problem 1.
+#[must_use]
+pub fn camera_pose(model: &ArmModel, q: &Joints) -> Pose {
+    forward(model, q).camera(model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn stretched_out_along_x0() {
+        let m = ArmModel::dtu();
+        let k = forward(&m, &Joints::zeros());
+        let t = k.tip().translation.vector;
+        assert!((t.x - 0.236).abs() < 1e-15 && t.y.abs() < 1e-15 && (t.z - 0.05).abs() < 1e-15);
+        assert_eq!(k.pitch(), 0.0);
+    }
+
+    #[test]
+    fn drawn_pose_points_up_and_camera_sits_beside_stylus() {
+        let m = ArmModel::dtu();
+        let k = forward(&m, &Joints::new(0.0, FRAC_PI_2, 0.0, 0.0));
+        assert!((k.pitch() - FRAC_PI_2).abs() < 1e-12);
+        let cam = k.camera(&m).translation.vector;
+        // x4 is up, y4 points back along -x0: camera 15 mm lower and 45 mm behind.
+        assert!((cam.z - (0.286 - 0.015)).abs() < 1e-12);
+        assert!((cam.x + 0.045).abs() < 1e-12);
+    }
+}
