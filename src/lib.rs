@@ -1,4 +1,8 @@
-//! The arm toolkit's application layer: the tasks behind `arm-cli`.
+//! The arm toolkit's application layer: the commands behind `arm-cli` and the tasks they
+//! run. `main.rs` only parses arguments.
 #![warn(missing_docs)]
 
+pub mod cmd;
+pub mod model_file;
 pub mod tasks;
+pub mod urdf;

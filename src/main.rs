@@ -1,1 +1,49 @@
-fn main() {}
+//! `arm-cli`: the command line of the arm toolkit. Parsing only; the work lives in the
+//! `arm` library (`src/cmd/*`).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Plan, simulate, drive and check the 4-joint DTU 34753 robot arm.
+#[derive(Parser, Debug)]
+#[command(name = "arm-cli", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Problems 3-10 on the circle: configurations, tip errors, conditioning, torques.
+    Circle(arm::cmd::circle::CircleArgs),
+    /// Forward kinematics of one configuration.
+    Fk(arm::cmd::kin::FkArgs),
+    /// Inverse kinematics of a tip position and stylus pitch (every branch).
+    Ik(arm::cmd::kin::IkArgs),
+    /// Geometric Jacobian (stylus or camera) at one configuration.
+    Jacobian(arm::cmd::kin::JacobianArgs),
+    /// Show the effective arm model or check a model file (TOML).
+    Model(arm::cmd::model::ModelArgs),
+    /// Write the arm model as URDF (joints, limits, inertials, stylus tip and camera frames).
+    Urdf(arm::cmd::urdf::UrdfArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Circle(a) => arm::cmd::circle::run(&a),
+        Command::Fk(a) => arm::cmd::kin::fk(&a),
+        Command::Ik(a) => arm::cmd::kin::ik(&a),
+        Command::Jacobian(a) => arm::cmd::kin::jacobian(&a),
+        Command::Model(a) => arm::cmd::model::run(&a),
+        Command::Urdf(a) => arm::cmd::urdf::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("arm-cli: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

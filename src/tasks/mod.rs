@@ -1,1 +1,3 @@
-//! Tasks.
+//! The tasks behind the commands, as plain functions returning serialisable results.
+
+pub mod circle;

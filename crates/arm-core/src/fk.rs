@@ -66,12 +66,15 @@ impl Kinematics {
         p
     }
 
-    /// The stylus pitch in the arm's vertical plane, rad: the angle of x4 above the
-    /// horizontal (`q2 + q3 + q4` for the DTU arm).
+    /// The stylus pitch in the arm's vertical plane, rad, in (-pi, pi]: the angle of x4
+    /// from the plane's horizontal axis x1 towards the vertical z0 (`q2 + q3 + q4` for the
+    /// DTU arm). For a base turned half a turn the plane's x1 points away from the target,
+    /// so the same pitch then means a stylus pointing back towards the base.
     #[must_use]
     pub fn pitch(&self) -> f64 {
         let x4 = self.frames[4].rotation.matrix().column(0);
-        crate::math::atan2(x4[2], crate::math::hypot(x4[0], x4[1]))
+        let x1 = self.frames[1].rotation.matrix().column(0);
+        crate::math::atan2(x4[2], x4.dot(&x1))
     }
 }
 

@@ -406,7 +406,11 @@ fn push_branches(model: &ArmModel, g: &Geometry, target: &TipTarget, out: &mut I
 
 /// The solution of one branch. It may lie outside the joint limits: check
 /// [`IkSolution::valid`].
-pub fn ik_branch(model: &ArmModel, target: &TipTarget, branch: Branch) -> Result<IkSolution, Error> {
+pub fn ik_branch(
+    model: &ArmModel,
+    target: &TipTarget,
+    branch: Branch,
+) -> Result<IkSolution, Error> {
     check_target(target)?;
     let g = geometry(model)?;
     solve_branch(model, &g, target, branch).map_err(|miss| Error::Unreachable { miss })
@@ -415,14 +419,23 @@ pub fn ik_branch(model: &ArmModel, target: &TipTarget, branch: Branch) -> Result
 /// The solution inside the joint limits that is closest to `q_ref` (sum of squared wrapped
 /// angle differences). If every reachable solution violates a limit, the error names the
 /// violation of the closest one.
-pub fn ik_closest(model: &ArmModel, target: &TipTarget, q_ref: &Joints) -> Result<IkSolution, Error> {
+pub fn ik_closest(
+    model: &ArmModel,
+    target: &TipTarget,
+    q_ref: &Joints,
+) -> Result<IkSolution, Error> {
     check_finite(q_ref.as_slice(), "reference configuration")?;
     let sols = ik_all(model, target)?;
     closest_of(&sols, q_ref)
 }
 
 fn distance(a: &Joints, b: &Joints) -> f64 {
-    (0..4).map(|i| { let d = angle_diff(a[i], b[i]); d * d }).sum()
+    (0..4)
+        .map(|i| {
+            let d = angle_diff(a[i], b[i]);
+            d * d
+        })
+        .sum()
 }
 
 fn closest_of(sols: &IkSolutions, q_ref: &Joints) -> Result<IkSolution, Error> {
@@ -459,10 +472,26 @@ pub fn ik_o4_x4z(model: &ArmModel, o4: &Vector3<f64>, x4z: f64) -> Result<IkSolu
     let g = geometry(model)?;
     let phi = asin(x4z);
     let mut out = IkSolutions::new();
-    let mut miss = push_branches(model, &g, &TipTarget { position: *o4, pitch: phi }, &mut out);
+    let mut miss = push_branches(
+        model,
+        &g,
+        &TipTarget {
+            position: *o4,
+            pitch: phi,
+        },
+        &mut out,
+    );
     let phi2 = wrap_angle(PI - phi);
     if phi2 != phi {
-        let m2 = push_branches(model, &g, &TipTarget { position: *o4, pitch: phi2 }, &mut out);
+        let m2 = push_branches(
+            model,
+            &g,
+            &TipTarget {
+                position: *o4,
+                pitch: phi2,
+            },
+            &mut out,
+        );
         miss = miss.min(m2);
     }
     if out.is_empty() {

@@ -53,7 +53,8 @@ pub fn task_jacobian(model: &ArmModel, kin: &Kinematics) -> TaskJacobian {
     let j = jacobian_stylus(model, kin);
     let z1 = kin.frames[1].rotation.matrix().column(2).into_owned();
     let mut t = TaskJacobian::zeros();
-    t.fixed_view_mut::<3, 4>(0, 0).copy_from(&j.fixed_view::<3, 4>(0, 0));
+    t.fixed_view_mut::<3, 4>(0, 0)
+        .copy_from(&j.fixed_view::<3, 4>(0, 0));
     let w = j.fixed_view::<3, 4>(3, 0);
     let row = z1.transpose() * w;
     t.fixed_view_mut::<1, 4>(3, 0).copy_from(&row);
@@ -86,12 +87,18 @@ fn solve_checked(t: &TaskJacobian, rhs: &Vector4<f64>) -> Result<Joints, Error> 
     let smax = s.max();
     let smin = s.min();
     let rcond = if smax > 0.0 { smin / smax } else { 0.0 };
-    if !(rcond > SINGULAR_RCOND) {
+    if rcond.is_nan() || rcond <= SINGULAR_RCOND {
         return Err(Error::Singular { rcond });
     }
-    svd.solve(rhs, 0.0).map_err(|_| Error::Numerical {
-        what: "SVD solve of the task Jacobian",
-    })
+    // The SVD decides singularity; the solve itself is LU with partial pivoting and one
+    // step of iterative refinement, which is more accurate than the SVD's back-substitution.
+    let lu = t.lu();
+    let mut x = lu.solve(rhs).ok_or(Error::Singular { rcond })?;
+    let r = rhs - t * x;
+    if let Some(dx) = lu.solve(&r) {
+        x += dx;
+    }
+    Ok(x)
 }
 
 /// Singular values of a 6x4 Jacobian, largest first.
@@ -133,7 +140,11 @@ fn sort_desc(s: &mut Vector4<f64>) {
 /// figures of the report use millimetres for the linear rows.
 #[must_use]
 pub fn condition_from(s: &Vector4<f64>) -> f64 {
-    if s[3] > 0.0 { s[0] / s[3] } else { f64::INFINITY }
+    if s[3] > 0.0 {
+        s[0] / s[3]
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Condition number of a 6x4 Jacobian (see [`condition_from`]).
@@ -157,7 +168,11 @@ pub fn static_torques(j: &Jacobian, wrench: &Vector6<f64>) -> Joints {
 /// Static torques (N m) for a force (N, base frame) at the stylus tip, e.g.
 /// `(0, 0, -1)` for a 1 N weight.
 #[must_use]
-pub fn static_torques_tip_force(model: &ArmModel, kin: &Kinematics, force: &Vector3<f64>) -> Joints {
+pub fn static_torques_tip_force(
+    model: &ArmModel,
+    kin: &Kinematics,
+    force: &Vector3<f64>,
+) -> Joints {
     let j = jacobian_stylus(model, kin);
     j.fixed_view::<3, 4>(0, 0).transpose() * force
 }

@@ -21,12 +21,16 @@
 extern crate std;
 
 pub mod circle;
+pub mod dynamics;
 pub mod error;
 pub mod fk;
 pub mod ik;
 pub mod jacobian;
 pub mod math;
 pub mod model;
+pub mod plan;
+pub mod rnea;
+pub mod trajectory;
 
 pub use circle::Circle;
 pub use error::Error;

@@ -190,9 +190,15 @@ impl ArmModel {
         }
         check_finite(self.tool.translation.vector.as_slice(), "tool translation")?;
         check_finite(self.tool.rotation.matrix().as_slice(), "tool rotation")?;
-        check_finite(self.camera.translation.vector.as_slice(), "camera translation")?;
+        check_finite(
+            self.camera.translation.vector.as_slice(),
+            "camera translation",
+        )?;
         check_finite(self.camera.rotation.matrix().as_slice(), "camera rotation")?;
-        check_finite(self.camera_optical.matrix().as_slice(), "camera optical rotation")?;
+        check_finite(
+            self.camera_optical.matrix().as_slice(),
+            "camera optical rotation",
+        )?;
         for lim in &self.limits {
             check_finite(&[lim.min, lim.max], "joint limit")?;
             if lim.min > lim.max {

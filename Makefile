@@ -1,0 +1,50 @@
+# Two entry points for a newcomer on Debian/Ubuntu (the Rust toolchain is assumed):
+#   make circle   installs what is missing, then runs `arm-cli circle` on the simulated DTU arm
+#   make test     installs what is missing, then runs every check and test
+SHELL := /bin/bash
+.DEFAULT_GOAL := circle
+
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+
+# Debian packages the build needs (OpenCV for arm-vision, libudev for serialport).
+APT_PKGS := pkg-config libudev-dev libopencv-dev clang libclang-dev
+
+# Crates that `cargo test` cannot link on their own (Python extension modules).
+CARGO_TEST_EXCLUDE :=
+
+.PHONY: circle test deps-system venv test-rust test-python lint bench-build
+
+deps-system:
+	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing:$$missing"; \
+	  $(SUDO) apt-get update -qq && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	fi
+
+venv: $(VENV)/.installed
+$(VENV)/.installed: requirements-dev.txt
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements-dev.txt
+	touch $@
+
+circle: deps-system
+	cargo run --release --bin arm-cli -- circle
+
+lint: deps-system
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets -- -D warnings
+
+test-rust: deps-system
+	cargo test --workspace $(addprefix --exclude ,$(CARGO_TEST_EXCLUDE))
+
+bench-build: deps-system
+	cargo bench --workspace --no-run $(addprefix --exclude ,$(CARGO_TEST_EXCLUDE))
+
+test-python: deps-system venv
+	@echo "no Python tests yet"
+
+test: lint test-rust bench-build test-python

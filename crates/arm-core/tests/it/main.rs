@@ -1,0 +1,8 @@
+//! arm-core's integration tests, one binary (modules below).
+
+mod alloc_free;
+mod common;
+mod dynamics;
+mod kinematics;
+mod vectors;
+mod scratch_tmp;

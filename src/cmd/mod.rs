@@ -1,0 +1,6 @@
+//! One module per `arm-cli` subcommand group: argument structs (clap) and `run` functions.
+
+pub mod circle;
+pub mod kin;
+pub mod model;
+pub mod urdf;
