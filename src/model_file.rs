@@ -1,0 +1,739 @@
+//! Arm model files (TOML): read, validate and write an [`ArmModel`].
+//!
+//! Every key names its unit, so a file can never be read in the wrong one:
+//!
+//! | quantity | keys (pick one of each pair) |
+//! |---|---|
+//! | DH lengths `d`, `a` | `d_mm` / `d_m`, `a_mm` / `a_m` |
+//! | DH angles `alpha`, `theta_offset` | `alpha_rad` / `alpha_deg`, `theta_offset_rad` / `theta_offset_deg` (default 0) |
+//! | joint limits | `min_rad` / `min_deg`, `max_rad` / `max_deg` |
+//! | tool and camera offsets | `translation_mm` / `translation_m` (3 numbers, in frame 4) |
+//! | rotations | `rotation` (3x3 rows, unitless; default identity) |
+//! | camera optical frame | `optical_rotation` (3x3 rows: the optical frame's axes in frame 5) |
+//! | link mass | `mass_kg` |
+//! | centre of mass | `com_m` / `com_mm` (3 numbers, in the link's DH frame) |
+//! | inertia at the CoM | `inertia_kg_m2` (3x3 rows, axes of the link's DH frame) |
+//! | gravity | `gravity_m_s2` (3 numbers, base frame) |
+//!
+//! A file has four `[[joint]]` tables (base to wrist), `[tool]`, `[camera]`, four `[[link]]`
+//! tables and `gravity_m_s2`; `name` is an optional description. `models/dtu.toml` is the
+//! built-in [`ArmModel::dtu`] written out. [`write_model`] writes lengths in mm when that
+//! round-trips exactly, in metres otherwise, so `read(write(m)) == m` bit for bit.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use arm_core::{ArmModel, DhRow, JointLimit, LinkInertia, Pose};
+use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// What is wrong with a model file. `field` is a dotted path such as `joint[2].a_mm`.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelFileError {
+    /// The file could not be read.
+    #[error("cannot read model file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The TOML does not parse or does not fit the schema (unknown key, wrong type, ...).
+    #[error("{origin}: {message}")]
+    Syntax {
+        /// The file, or `<text>`.
+        origin: String,
+        /// The parser's message, with the line and the key.
+        message: String,
+    },
+    /// A value parses but is wrong.
+    #[error("{origin}: {field}: {reason}")]
+    Field {
+        /// The file, or `<text>`.
+        origin: String,
+        /// Dotted path of the field, e.g. `joint[2].min_rad`.
+        field: String,
+        /// Why it is wrong and what to do.
+        reason: String,
+    },
+}
+
+/// The file as written on disk (every unit explicit).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelDoc {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    name: Option<String>,
+    gravity_m_s2: Option<[f64; 3]>,
+    #[serde(default)]
+    joint: Vec<JointDoc>,
+    tool: Option<FrameDoc>,
+    camera: Option<CameraDoc>,
+    #[serde(default)]
+    link: Vec<LinkDoc>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointDoc {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    d_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    d_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    a_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    a_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    alpha_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    alpha_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    theta_offset_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    theta_offset_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    min_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    min_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    max_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    max_deg: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FrameDoc {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    translation_mm: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    translation_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rotation: Option<[[f64; 3]; 3]>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CameraDoc {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    translation_mm: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    translation_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rotation: Option<[[f64; 3]; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    optical_rotation: Option<[[f64; 3]; 3]>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinkDoc {
+    mass_kg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    com_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    com_mm: Option<[f64; 3]>,
+    inertia_kg_m2: Option<[[f64; 3]; 3]>,
+}
+
+/// Collects the checks of one file, naming each field by its dotted path.
+struct Checker<'a> {
+    origin: &'a str,
+}
+
+impl Checker<'_> {
+    fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> ModelFileError {
+        ModelFileError::Field {
+            origin: self.origin.to_owned(),
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    fn finite(&self, field: &str, x: f64) -> Result<f64, ModelFileError> {
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(self.err(
+                field,
+                format!("{x} is not a finite number; write a real value"),
+            ))
+        }
+    }
+
+    /// Exactly one of `<key>_mm` / `<key>_m`; returns metres.
+    fn length(
+        &self,
+        at: &str,
+        key: &str,
+        mm: Option<f64>,
+        m: Option<f64>,
+    ) -> Result<f64, ModelFileError> {
+        match (mm, m) {
+            (Some(_), Some(_)) => Err(self.err(
+                format!("{at}.{key}"),
+                format!("both {key}_mm and {key}_m are given; keep one"),
+            )),
+            (None, None) => Err(self.err(
+                format!("{at}.{key}_mm"),
+                format!("missing; give {key}_mm (millimetres) or {key}_m (metres)"),
+            )),
+            (Some(v), None) => {
+                let f = format!("{at}.{key}_mm");
+                let v = self.finite(&f, v)?;
+                if v != 0.0 && v.abs() < 0.5 {
+                    return Err(self.err(
+                        f,
+                        format!("{v} mm is implausibly small: is it in metres? then write {key}_m"),
+                    ));
+                }
+                Ok(v / 1000.0)
+            }
+            (None, Some(v)) => {
+                let f = format!("{at}.{key}_m");
+                let v = self.finite(&f, v)?;
+                if v.abs() > 2.0 {
+                    return Err(self.err(
+                        f,
+                        format!(
+                            "{v} m is longer than any arm link: is it in millimetres? then write {key}_mm"
+                        ),
+                    ));
+                }
+                Ok(v)
+            }
+        }
+    }
+
+    /// Exactly one of `<key>_rad` / `<key>_deg` (or neither when `default` is given); returns rad.
+    fn angle(
+        &self,
+        at: &str,
+        key: &str,
+        rad: Option<f64>,
+        deg: Option<f64>,
+        default: Option<f64>,
+    ) -> Result<f64, ModelFileError> {
+        match (rad, deg) {
+            (Some(_), Some(_)) => Err(self.err(
+                format!("{at}.{key}"),
+                format!("both {key}_rad and {key}_deg are given; keep one"),
+            )),
+            (None, None) => default.ok_or_else(|| {
+                self.err(
+                    format!("{at}.{key}_rad"),
+                    format!("missing; give {key}_rad (radians) or {key}_deg (degrees)"),
+                )
+            }),
+            (Some(v), None) => {
+                let f = format!("{at}.{key}_rad");
+                let v = self.finite(&f, v)?;
+                if v.abs() > 2.0 * std::f64::consts::PI + 1e-9 {
+                    return Err(self.err(
+                        f,
+                        format!("{v} rad is more than a full turn: is it in degrees? then write {key}_deg"),
+                    ));
+                }
+                Ok(v)
+            }
+            (None, Some(v)) => {
+                let f = format!("{at}.{key}_deg");
+                let v = self.finite(&f, v)?;
+                if v.abs() > 360.0 {
+                    return Err(self.err(f, format!("{v} deg is more than a full turn")));
+                }
+                Ok(v.to_radians())
+            }
+        }
+    }
+
+    fn vec3(&self, field: &str, v: [f64; 3]) -> Result<Vector3<f64>, ModelFileError> {
+        for (i, x) in v.iter().enumerate() {
+            self.finite(&format!("{field}[{i}]"), *x)?;
+        }
+        Ok(Vector3::from(v))
+    }
+
+    fn translation(
+        &self,
+        at: &str,
+        mm: Option<[f64; 3]>,
+        m: Option<[f64; 3]>,
+        default: Option<Vector3<f64>>,
+    ) -> Result<Vector3<f64>, ModelFileError> {
+        match (mm, m) {
+            (Some(_), Some(_)) => Err(self.err(
+                format!("{at}.translation"),
+                "both translation_mm and translation_m are given; keep one",
+            )),
+            (None, None) => default.ok_or_else(|| {
+                self.err(
+                    format!("{at}.translation_mm"),
+                    "missing; give translation_mm (millimetres) or translation_m (metres)",
+                )
+            }),
+            (Some(v), None) => Ok(self.vec3(&format!("{at}.translation_mm"), v)? / 1000.0),
+            (None, Some(v)) => {
+                let f = format!("{at}.translation_m");
+                let t = self.vec3(&f, v)?;
+                if t.amax() > 2.0 {
+                    return Err(self.err(
+                        f,
+                        "an offset of more than 2 m: is it in millimetres? then write translation_mm",
+                    ));
+                }
+                Ok(t)
+            }
+        }
+    }
+
+    fn matrix(&self, field: &str, rows: [[f64; 3]; 3]) -> Result<Matrix3<f64>, ModelFileError> {
+        for (i, row) in rows.iter().enumerate() {
+            for (j, x) in row.iter().enumerate() {
+                self.finite(&format!("{field}[{i}][{j}]"), *x)?;
+            }
+        }
+        Ok(Matrix3::from_fn(|i, j| rows[i][j]))
+    }
+
+    fn rotation(
+        &self,
+        field: &str,
+        rows: Option<[[f64; 3]; 3]>,
+    ) -> Result<Rotation3<f64>, ModelFileError> {
+        let Some(rows) = rows else {
+            return Ok(Rotation3::identity());
+        };
+        let m = self.matrix(field, rows)?;
+        let orth = (m.transpose() * m - Matrix3::identity()).amax();
+        if orth > 1e-9 {
+            return Err(self.err(
+                field,
+                format!(
+                    "not a rotation: its rows are not orthonormal (R^T R differs from I by {orth:.2e}); give an exact rotation matrix, rows first"
+                ),
+            ));
+        }
+        if m.determinant() < 0.0 {
+            return Err(self.err(
+                field,
+                "a reflection, not a rotation (determinant -1); flip the sign of one axis",
+            ));
+        }
+        Ok(Rotation3::from_matrix_unchecked(m))
+    }
+}
+
+/// Parse and validate a model from TOML text. `origin` names the source in errors.
+pub fn parse_model(text: &str, origin: &str) -> Result<ArmModel, ModelFileError> {
+    let doc: ModelDoc = toml::from_str(text).map_err(|e| ModelFileError::Syntax {
+        origin: origin.to_owned(),
+        message: e.to_string().trim_end().to_owned(),
+    })?;
+    let c = Checker { origin };
+    if doc.joint.len() != 4 {
+        return Err(c.err(
+            "joint",
+            format!(
+                "{} [[joint]] tables; the arm has 4 (base to wrist)",
+                doc.joint.len()
+            ),
+        ));
+    }
+    if doc.link.len() != 4 {
+        return Err(c.err(
+            "link",
+            format!(
+                "{} [[link]] tables; the arm has 4 (base to wrist)",
+                doc.link.len()
+            ),
+        ));
+    }
+    let mut dh = [DhRow {
+        d: 0.0,
+        a: 0.0,
+        alpha: 0.0,
+        theta_offset: 0.0,
+    }; 4];
+    let mut limits = [JointLimit { min: 0.0, max: 0.0 }; 4];
+    for (i, j) in doc.joint.iter().enumerate() {
+        let at = format!("joint[{}]", i + 1);
+        dh[i] = DhRow {
+            d: c.length(&at, "d", j.d_mm, j.d_m)?,
+            a: c.length(&at, "a", j.a_mm, j.a_m)?,
+            alpha: c.angle(&at, "alpha", j.alpha_rad, j.alpha_deg, None)?,
+            theta_offset: c.angle(
+                &at,
+                "theta_offset",
+                j.theta_offset_rad,
+                j.theta_offset_deg,
+                Some(0.0),
+            )?,
+        };
+        let min = c.angle(&at, "min", j.min_rad, j.min_deg, None)?;
+        let max = c.angle(&at, "max", j.max_rad, j.max_deg, None)?;
+        if min > max {
+            return Err(c.err(
+                format!("{at}.min"),
+                format!("limits inverted: min {min} rad > max {max} rad; swap them"),
+            ));
+        }
+        limits[i] = JointLimit { min, max };
+    }
+    let tool = doc.tool.unwrap_or_default();
+    let tool = Pose::from_parts(
+        Translation3::from(c.translation(
+            "tool",
+            tool.translation_mm,
+            tool.translation_m,
+            Some(Vector3::zeros()),
+        )?),
+        c.rotation("tool.rotation", tool.rotation)?,
+    );
+    let cam = doc.camera.ok_or_else(|| {
+        c.err(
+            "camera",
+            "missing [camera] table (translation_mm, optical_rotation)",
+        )
+    })?;
+    let camera = Pose::from_parts(
+        Translation3::from(c.translation("camera", cam.translation_mm, cam.translation_m, None)?),
+        c.rotation("camera.rotation", cam.rotation)?,
+    );
+    let camera_optical = match cam.optical_rotation {
+        Some(r) => c.rotation("camera.optical_rotation", Some(r))?,
+        None => {
+            return Err(c.err(
+                "camera.optical_rotation",
+                "missing; give the optical frame's axes (z = optical axis) in frame 5, rows first",
+            ));
+        }
+    };
+    let mut links = [LinkInertia {
+        mass: 0.0,
+        com: Vector3::zeros(),
+        inertia: Matrix3::zeros(),
+    }; 4];
+    for (i, l) in doc.link.iter().enumerate() {
+        let at = format!("link[{}]", i + 1);
+        let mass_field = format!("{at}.mass_kg");
+        let mass = c.finite(
+            &mass_field,
+            l.mass_kg
+                .ok_or_else(|| c.err(&mass_field, "missing; give the link's mass in kg"))?,
+        )?;
+        if mass < 0.0 {
+            return Err(c.err(
+                mass_field,
+                format!("{mass} kg: a mass must not be negative"),
+            ));
+        }
+        if mass > 20.0 {
+            return Err(c.err(
+                mass_field,
+                format!("{mass} kg is implausible for this arm's links: is it in grams?"),
+            ));
+        }
+        let com = match (l.com_m, l.com_mm) {
+            (Some(_), Some(_)) => {
+                return Err(c.err(
+                    format!("{at}.com"),
+                    "both com_m and com_mm are given; keep one",
+                ));
+            }
+            (None, None) => {
+                return Err(c.err(
+                    format!("{at}.com_m"),
+                    "missing; give com_m (metres) or com_mm (millimetres), in the link's DH frame",
+                ));
+            }
+            (Some(v), None) => {
+                let f = format!("{at}.com_m");
+                let v = c.vec3(&f, v)?;
+                if v.amax() > 2.0 {
+                    return Err(c.err(
+                        f,
+                        "more than 2 m from the frame: is it in millimetres? then write com_mm",
+                    ));
+                }
+                v
+            }
+            (None, Some(v)) => c.vec3(&format!("{at}.com_mm"), v)? / 1000.0,
+        };
+        let f = format!("{at}.inertia_kg_m2");
+        let inertia = c.matrix(
+            &f,
+            l.inertia_kg_m2.ok_or_else(|| {
+                c.err(
+                    &f,
+                    "missing; give the 3x3 inertia tensor at the CoM, rows first",
+                )
+            })?,
+        )?;
+        check_inertia(&c, &f, &inertia)?;
+        links[i] = LinkInertia { mass, com, inertia };
+    }
+    let gravity = c.vec3(
+        "gravity_m_s2",
+        doc.gravity_m_s2.ok_or_else(|| {
+            c.err(
+                "gravity_m_s2",
+                "missing; e.g. gravity_m_s2 = [0.0, 0.0, -9.81]",
+            )
+        })?,
+    )?;
+    if gravity.norm() > 100.0 {
+        return Err(c.err(
+            "gravity_m_s2",
+            format!(
+                "|g| = {:.1} m/s^2 is implausible; give it in m/s^2",
+                gravity.norm()
+            ),
+        ));
+    }
+    let model = ArmModel {
+        dh,
+        tool,
+        camera,
+        camera_optical,
+        limits,
+        links,
+        gravity,
+    };
+    model
+        .validate()
+        .map_err(|e| c.err("model", format!("{e}")))?;
+    Ok(model)
+}
+
+fn check_inertia(c: &Checker<'_>, f: &str, i: &Matrix3<f64>) -> Result<(), ModelFileError> {
+    let asym = (i - i.transpose()).amax();
+    if asym > 1e-12 * i.amax().max(1e-300) {
+        return Err(c.err(f, "not symmetric; an inertia tensor has I[r][c] = I[c][r]"));
+    }
+    let eig = i.symmetric_eigen().eigenvalues;
+    let (a, b, d) = (eig[0], eig[1], eig[2]);
+    let tol = 1e-12 * i.amax();
+    if a < -tol || b < -tol || d < -tol {
+        return Err(c.err(
+            f,
+            "has a negative principal moment; an inertia tensor is positive semi-definite",
+        ));
+    }
+    if a + b < d - tol || a + d < b - tol || b + d < a - tol {
+        return Err(c.err(
+            f,
+            "violates the triangle inequality of principal moments (no real body has it); check the values and their units (kg m^2)",
+        ));
+    }
+    Ok(())
+}
+
+/// Read and validate a model file.
+pub fn read_model(path: &Path) -> Result<ArmModel, ModelFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ModelFileError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    parse_model(&text, &path.display().to_string())
+}
+
+/// The model of `--model FILE` when given, else the built-in DTU arm.
+pub fn load_model(path: Option<&Path>) -> Result<ArmModel, ModelFileError> {
+    match path {
+        Some(p) => read_model(p),
+        None => Ok(ArmModel::dtu()),
+    }
+}
+
+/// Millimetres when `x_m` round-trips exactly through `mm / 1000`, else `None`.
+fn exact_mm(x_m: f64) -> Option<f64> {
+    let mm = x_m * 1000.0;
+    for digits in [0, 3, 6, 9] {
+        let scale = 10f64.powi(digits);
+        let candidate = (mm * scale).round() / scale;
+        if candidate / 1000.0 == x_m {
+            return Some(candidate);
+        }
+    }
+    None
+}
+
+fn vec_mm(v: &Vector3<f64>) -> Option<[f64; 3]> {
+    Some([exact_mm(v.x)?, exact_mm(v.y)?, exact_mm(v.z)?])
+}
+
+fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]])
+}
+
+fn rotation_doc(r: &Rotation3<f64>) -> Option<[[f64; 3]; 3]> {
+    if *r == Rotation3::identity() {
+        None
+    } else {
+        Some(rows(r.matrix()))
+    }
+}
+
+/// Write a model as TOML (with a header comment on units). `read(write(m)) == m` exactly.
+pub fn write_model(model: &ArmModel, name: Option<&str>) -> String {
+    let joint = (0..4)
+        .map(|i| {
+            let r = &model.dh[i];
+            let (d_mm, d_m) = split_mm(r.d);
+            let (a_mm, a_m) = split_mm(r.a);
+            JointDoc {
+                d_mm,
+                d_m,
+                a_mm,
+                a_m,
+                alpha_rad: Some(r.alpha),
+                theta_offset_rad: Some(r.theta_offset),
+                min_rad: Some(model.limits[i].min),
+                max_rad: Some(model.limits[i].max),
+                ..JointDoc::default()
+            }
+        })
+        .collect();
+    let frame_t = |p: &Pose| match vec_mm(&p.translation.vector) {
+        Some(mm) => (Some(mm), None),
+        None => (None, Some(p.translation.vector.into())),
+    };
+    let (tool_mm, tool_m) = frame_t(&model.tool);
+    let (cam_mm, cam_m) = frame_t(&model.camera);
+    let link = model
+        .links
+        .iter()
+        .map(|l| LinkDoc {
+            mass_kg: Some(l.mass),
+            com_m: Some(l.com.into()),
+            com_mm: None,
+            inertia_kg_m2: Some(rows(&l.inertia)),
+        })
+        .collect();
+    let doc = ModelDoc {
+        name: name.map(str::to_owned),
+        gravity_m_s2: Some(model.gravity.into()),
+        joint,
+        tool: Some(FrameDoc {
+            translation_mm: tool_mm,
+            translation_m: tool_m,
+            rotation: rotation_doc(&model.tool.rotation),
+        }),
+        camera: Some(CameraDoc {
+            translation_mm: cam_mm,
+            translation_m: cam_m,
+            rotation: rotation_doc(&model.camera.rotation),
+            optical_rotation: Some(rows(model.camera_optical.matrix())),
+        }),
+        link,
+    };
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# Arm model (arm-cli model show). Units are in the keys: _mm/_m lengths, _rad/_deg\n\
+         # angles, kg, kg m^2, m/s^2. Joints and links base to wrist; DH is standard:\n\
+         # T = Rz(q + theta_offset) Tz(d) Tx(a) Rx(alpha). Rotations are 3x3, rows first.\n"
+    );
+    // Serialising plain structs of numbers and strings cannot fail; keep the error visible anyway.
+    match toml::to_string(&doc) {
+        Ok(s) => out.push_str(&s),
+        Err(e) => {
+            let _ = writeln!(out, "# cannot serialise the model: {e}");
+        }
+    }
+    out
+}
+
+fn split_mm(x_m: f64) -> (Option<f64>, Option<f64>) {
+    match exact_mm(x_m) {
+        Some(mm) => (Some(mm), None),
+        None => (None, Some(x_m)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dtu_text() -> String {
+        write_model(&ArmModel::dtu(), Some("test"))
+    }
+
+    fn field_of(e: ModelFileError) -> (String, String) {
+        match e {
+            ModelFileError::Field { field, reason, .. } => (field, reason),
+            other => panic!("expected a field error, got {other}"),
+        }
+    }
+
+    #[test]
+    fn round_trip_is_exact() {
+        let m = parse_model(&dtu_text(), "t").unwrap();
+        assert_eq!(m, ArmModel::dtu());
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let t = dtu_text().replacen("a_mm =", "a =", 1);
+        let e = parse_model(&t, "t").unwrap_err().to_string();
+        assert!(e.contains("unknown field `a`"), "{e}");
+    }
+
+    #[test]
+    fn inverted_limits_are_refused() {
+        let t = dtu_text().replacen("min_rad = -2.6", "min_rad = 2.7", 1);
+        let (field, reason) = field_of(parse_model(&t, "t").unwrap_err());
+        assert_eq!(field, "joint[1].min");
+        assert!(reason.contains("swap"), "{reason}");
+    }
+
+    #[test]
+    fn metres_in_a_mm_key_are_caught() {
+        let t = dtu_text().replacen("a_mm = 93.0", "a_mm = 0.093", 1);
+        let (field, reason) = field_of(parse_model(&t, "t").unwrap_err());
+        assert_eq!(field, "joint[2].a_mm");
+        assert!(reason.contains("metres"), "{reason}");
+    }
+
+    #[test]
+    fn degrees_in_a_rad_key_are_caught() {
+        let t = dtu_text().replacen("max_rad = 2.6", "max_rad = 150.0", 1);
+        let (field, reason) = field_of(parse_model(&t, "t").unwrap_err());
+        assert_eq!(field, "joint[1].max_rad");
+        assert!(reason.contains("degrees"), "{reason}");
+    }
+
+    #[test]
+    fn non_finite_is_refused() {
+        let t = dtu_text().replacen("mass_kg = 0.06", "mass_kg = nan", 1);
+        let (field, _) = field_of(parse_model(&t, "t").unwrap_err());
+        assert_eq!(field, "link[1].mass_kg");
+    }
+
+    #[test]
+    fn degrees_are_accepted() {
+        let t = dtu_text().replacen("max_rad = 2.6", "max_deg = 90.0", 1);
+        let m = parse_model(&t, "t").unwrap();
+        assert!((m.limits[0].max - core::f64::consts::FRAC_PI_2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn non_rotation_is_refused() {
+        let t = dtu_text().replacen("[0.0, -1.0, 0.0]", "[0.0, -2.0, 0.0]", 1);
+        let (field, _) = field_of(parse_model(&t, "t").unwrap_err());
+        assert_eq!(field, "camera.optical_rotation");
+    }
+
+    #[test]
+    fn exact_mm_round_trips() {
+        for x in [0.093, 0.05, -0.015, 0.045, 0.1234567, 1e-7] {
+            if let Some(mm) = exact_mm(x) {
+                assert_eq!(mm / 1000.0, x);
+            }
+        }
+        assert_eq!(exact_mm(0.093), Some(93.0));
+    }
+}

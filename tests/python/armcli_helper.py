@@ -1,0 +1,39 @@
+"""Find (and build when needed) the `arm-cli` binary for the Python tests."""
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def arm_cli() -> Path:
+    """The `arm-cli` binary: $ARM_CLI, else `cargo build --bin arm-cli` in the repo."""
+    env = os.environ.get("ARM_CLI")
+    if env:
+        return Path(env)
+    subprocess.run(
+        ["cargo", "build", "--quiet", "--bin", "arm-cli"], cwd=REPO, check=True
+    )
+    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
+    return target / "debug" / "arm-cli"
+
+
+def run(*args: str, stdin: str | None = None, timeout: float = 120) -> str:
+    """Run arm-cli with `args`, return its standard output; fail with its stderr."""
+    proc = subprocess.run(
+        [str(arm_cli()), *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=REPO,
+    )
+    assert proc.returncode == 0, f"arm-cli {' '.join(args)} failed: {proc.stderr}"
+    return proc.stdout
+
+
+def evaluate(qs) -> list:
+    """arm-core's frames, mass matrix and gravity at configurations `qs` (via arm-cli)."""
+    return json.loads(run("model", "eval", stdin=json.dumps([list(map(float, q)) for q in qs])))
