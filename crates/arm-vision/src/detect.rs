@@ -1,0 +1,619 @@
+//! Red-candy detection: HSV colour mask with thresholds as data, morphology, contours,
+//! shape filters, splitting of touching candies, centroids from moments.
+//!
+//! ```no_run
+//! use arm_vision::detect::{detect, DetectorParams};
+//! use arm_vision::image::load_image;
+//! let img = load_image("table.png").unwrap();
+//! for b in detect(&img.view().unwrap(), &DetectorParams::default()).unwrap() {
+//!     println!("red candy at ({:.1}, {:.1}) px, {:.0} px^2", b.centroid_px.x, b.centroid_px.y, b.area_px);
+//! }
+//! ```
+
+use nalgebra::Point2;
+use opencv::core::{self as cvcore, Mat, Point, Rect, Scalar, Size, Vector};
+use opencv::imgproc;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result, finite};
+use crate::image::{Image, ImageView, PixelFormat};
+
+/// An inclusive box in OpenCV's 8-bit HSV space: H 0..180 (degrees / 2), S and V 0..255.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HsvRange {
+    /// Lowest (H, S, V) kept.
+    pub lower: [u8; 3],
+    /// Highest (H, S, V) kept.
+    pub upper: [u8; 3],
+}
+
+/// Everything the detector can be tuned with. Serialisable, so users keep their own
+/// lighting's thresholds in a file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DetectorParams {
+    /// Colour bands whose union is the mask (red needs two: it wraps around H = 180).
+    pub bands: Vec<HsvRange>,
+    /// Side of the elliptic kernel of the morphological opening that removes specks, px
+    /// (0 = none).
+    pub open_px: u32,
+    /// Side of the kernel of the closing that fills cracks (highlights, noise), px (0 = none).
+    pub close_px: u32,
+    /// Smallest blob kept, px^2.
+    pub min_area_px: f64,
+    /// Largest blob kept (after splitting), px^2.
+    pub max_area_px: f64,
+    /// Smallest circularity 4 pi A / P^2 kept (1 for a disc, less for ragged outlines).
+    pub min_circularity: f64,
+    /// Smallest convexity (area / convex hull area) of a kept blob after splitting.
+    pub min_convexity: f64,
+    /// Split blobs whose convexity is below this into candies (distance transform);
+    /// 0 disables splitting.
+    pub split_below_convexity: f64,
+    /// Cores of a blob are where the distance to its edge exceeds this fraction of the
+    /// largest distance; each core becomes one candy.
+    pub split_core_fraction: f64,
+}
+
+impl Default for DetectorParams {
+    fn default() -> Self {
+        Self::red()
+    }
+}
+
+impl DetectorParams {
+    /// Default red detector: H 0..4 and the wrap-around band 170..180, S >= 150, V >= 40.
+    ///
+    /// The report's band (H 0..10, S, V >= 145; [`DetectorParams::report`]) also takes
+    /// orange (H 6..9 on real Skittles) and misses dark reds (V 40..90 under room light);
+    /// pink sits at H 160..170 with S < 150.
+    #[must_use]
+    pub fn red() -> Self {
+        DetectorParams {
+            bands: vec![
+                HsvRange {
+                    lower: [0, 150, 40],
+                    upper: [4, 255, 255],
+                },
+                HsvRange {
+                    lower: [170, 150, 40],
+                    upper: [180, 255, 255],
+                },
+            ],
+            open_px: 5,
+            close_px: 5,
+            min_area_px: 300.0,
+            max_area_px: 40_000.0,
+            min_circularity: 0.2,
+            min_convexity: 0.75,
+            split_below_convexity: 0.93,
+            split_core_fraction: 0.5,
+        }
+    }
+
+    /// The report's thresholds, lower (0, 145, 145), upper (10, 255, 255), plus the band
+    /// near H = 180 it missed, with the default filters.
+    #[must_use]
+    pub fn report() -> Self {
+        DetectorParams {
+            bands: vec![
+                HsvRange {
+                    lower: [0, 145, 145],
+                    upper: [10, 255, 255],
+                },
+                HsvRange {
+                    lower: [170, 145, 145],
+                    upper: [180, 255, 255],
+                },
+            ],
+            ..Self::red()
+        }
+    }
+
+    /// Checks ranges and finiteness.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what, value: String, hint| Err(Error::InvalidParameter { what, value, hint });
+        if self.bands.is_empty() {
+            return bad("bands", "[]".into(), "give at least one HSV band");
+        }
+        for b in &self.bands {
+            if b.lower[0] > 180 || b.upper[0] > 180 || (0..3).any(|i| b.lower[i] > b.upper[i]) {
+                return bad(
+                    "HSV band",
+                    format!("{:?}..{:?}", b.lower, b.upper),
+                    "need lower <= upper per channel and H <= 180 (OpenCV scale)",
+                );
+            }
+        }
+        for (what, v) in [
+            ("min_area_px", self.min_area_px),
+            ("max_area_px", self.max_area_px),
+            ("min_circularity", self.min_circularity),
+            ("min_convexity", self.min_convexity),
+            ("split_below_convexity", self.split_below_convexity),
+            ("split_core_fraction", self.split_core_fraction),
+        ] {
+            finite(what, v)?;
+            if v < 0.0 {
+                return bad(what, format!("{v}"), "must be >= 0");
+            }
+        }
+        if self.min_area_px > self.max_area_px {
+            return bad(
+                "min_area_px",
+                format!("{} > max {}", self.min_area_px, self.max_area_px),
+                "min_area_px must not exceed max_area_px",
+            );
+        }
+        if self.split_core_fraction <= 0.0 || self.split_core_fraction >= 1.0 {
+            return bad(
+                "split_core_fraction",
+                format!("{}", self.split_core_fraction),
+                "must be in (0, 1), e.g. 0.5",
+            );
+        }
+        if self.open_px > 101 || self.close_px > 101 {
+            return bad(
+                "open_px/close_px",
+                format!("{}/{}", self.open_px, self.close_px),
+                "kernels are 0..=101 px",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// One detected candy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Blob {
+    /// Centroid from the outline's moments, px (x right, y down, origin at the top-left
+    /// pixel's centre).
+    pub centroid_px: Point2<f64>,
+    /// Area inside the outline, px^2.
+    pub area_px: f64,
+    /// 4 pi A / P^2: 1 for a disc.
+    pub circularity: f64,
+    /// Area / convex-hull area: 1 for a convex outline.
+    pub convexity: f64,
+    /// Mean colour inside the outline, (B, G, R) 0..255.
+    pub mean_bgr: [f64; 3],
+    /// Bounding box `(x, y, width, height)`, px.
+    pub bbox: [i32; 4],
+    /// Number of candies its connected region was split into (1 when it stood alone).
+    pub split_from: u32,
+}
+
+/// Detects candies in a BGR, RGB image (3 channels). Returns them sorted by row then
+/// column; an image with no such candy gives an empty list.
+///
+/// # Errors
+/// [`Error::BadChannels`] for a grey image, [`Error::InvalidParameter`] for bad params.
+pub fn detect(image: &ImageView<'_>, params: &DetectorParams) -> Result<Vec<Blob>> {
+    image.with_mat(|m| run(m, image.format(), params, false).map(|(b, _)| b))
+}
+
+/// As [`detect`], also returning an annotated BGR copy of the image: the mask's outlines
+/// in yellow (rejected) and green (kept), each candy's centroid and index in white.
+///
+/// # Errors
+/// As [`detect`].
+pub fn detect_debug(image: &ImageView<'_>, params: &DetectorParams) -> Result<(Vec<Blob>, Image)> {
+    image.with_mat(|m| {
+        let (b, dbg) = run(m, image.format(), params, true)?;
+        let dbg = dbg.ok_or(Error::InvalidParameter {
+            what: "debug image",
+            value: String::new(),
+            hint: "internal: debug image missing",
+        })?;
+        Ok((b, Image::from_mat(&dbg)?))
+    })
+}
+
+/// As [`detect`] on an OpenCV matrix (8-bit, 3 channels, BGR).
+///
+/// # Errors
+/// As [`detect`]; [`Error::EmptyImage`] for an empty matrix.
+pub fn detect_mat(bgr: &Mat, params: &DetectorParams) -> Result<Vec<Blob>> {
+    run(bgr, PixelFormat::Bgr, params, false).map(|(b, _)| b)
+}
+
+/// The binary colour mask after morphology (255 = candidate pixel), as a grey image.
+///
+/// # Errors
+/// As [`detect`].
+pub fn colour_mask(image: &ImageView<'_>, params: &DetectorParams) -> Result<Image> {
+    image.with_mat(|m| {
+        check_input(m, image.format())?;
+        params.validate()?;
+        Image::from_mat(&mask(m, image.format(), params)?)
+    })
+}
+
+fn check_input(m: &Mat, format: PixelFormat) -> Result<()> {
+    if m.empty() || m.rows() <= 0 || m.cols() <= 0 {
+        return Err(Error::EmptyImage {
+            width: usize::try_from(m.cols()).unwrap_or(0),
+            height: usize::try_from(m.rows()).unwrap_or(0),
+        });
+    }
+    if m.typ() != cvcore::CV_8UC3 || format == PixelFormat::Gray {
+        return Err(Error::BadChannels {
+            expected: 3,
+            got: m.channels(),
+            cv_type: m.typ(),
+        });
+    }
+    Ok(())
+}
+
+fn kernel(side: u32) -> Result<Mat> {
+    #[allow(clippy::cast_possible_wrap, reason = "validated <= 101")]
+    let s = side as i32;
+    Ok(imgproc::get_structuring_element(
+        imgproc::MORPH_ELLIPSE,
+        Size::new(s, s),
+        Point::new(-1, -1),
+    )?)
+}
+
+fn mask(m: &Mat, format: PixelFormat, params: &DetectorParams) -> Result<Mat> {
+    let code = if format == PixelFormat::Rgb {
+        imgproc::COLOR_RGB2HSV
+    } else {
+        imgproc::COLOR_BGR2HSV
+    };
+    let mut hsv = Mat::default();
+    imgproc::cvt_color(m, &mut hsv, code, 0)?;
+    let mut acc = Mat::default();
+    let mut band = Mat::default();
+    for (i, b) in params.bands.iter().enumerate() {
+        let lo = Scalar::new(
+            f64::from(b.lower[0]),
+            f64::from(b.lower[1]),
+            f64::from(b.lower[2]),
+            0.0,
+        );
+        let hi = Scalar::new(
+            f64::from(b.upper[0]),
+            f64::from(b.upper[1]),
+            f64::from(b.upper[2]),
+            0.0,
+        );
+        if i == 0 {
+            cvcore::in_range(&hsv, &lo, &hi, &mut acc)?;
+        } else {
+            cvcore::in_range(&hsv, &lo, &hi, &mut band)?;
+            let prev = acc.try_clone()?;
+            cvcore::bitwise_or(&prev, &band, &mut acc, &cvcore::no_array())?;
+        }
+    }
+    for (op, side) in [
+        (imgproc::MORPH_OPEN, params.open_px),
+        (imgproc::MORPH_CLOSE, params.close_px),
+    ] {
+        if side > 1 {
+            let src = acc.try_clone()?;
+            imgproc::morphology_ex(
+                &src,
+                &mut acc,
+                op,
+                &kernel(side)?,
+                Point::new(-1, -1),
+                1,
+                cvcore::BORDER_CONSTANT,
+                imgproc::morphology_default_border_value()?,
+            )?;
+        }
+    }
+    Ok(acc)
+}
+
+/// Shape of one outline.
+struct Shape {
+    contour: Vector<Point>,
+    area: f64,
+    circularity: f64,
+    convexity: f64,
+    centroid: Point2<f64>,
+    bbox: Rect,
+}
+
+fn shape(contour: Vector<Point>) -> Result<Shape> {
+    let mo = imgproc::moments(&contour, false)?;
+    let area = mo.m00.abs();
+    let perimeter = imgproc::arc_length(&contour, true)?;
+    let mut hull = Vector::<Point>::new();
+    imgproc::convex_hull(&contour, &mut hull, false, true)?;
+    let hull_area = imgproc::contour_area(&hull, false)?;
+    let circularity = if perimeter > 0.0 {
+        4.0 * std::f64::consts::PI * area / (perimeter * perimeter)
+    } else {
+        0.0
+    };
+    let convexity = if hull_area > 0.0 {
+        (area / hull_area).min(1.0)
+    } else {
+        0.0
+    };
+    let centroid = if area > 0.0 {
+        Point2::new(mo.m10 / mo.m00, mo.m01 / mo.m00)
+    } else {
+        let p = contour.get(0).unwrap_or_default();
+        Point2::new(f64::from(p.x), f64::from(p.y))
+    };
+    let bbox = imgproc::bounding_rect(&contour)?;
+    Ok(Shape {
+        contour,
+        area,
+        circularity,
+        convexity,
+        centroid,
+        bbox,
+    })
+}
+
+fn contours_of(mask: &Mat, offset: Point) -> Result<Vector<Vector<Point>>> {
+    let mut cs = Vector::<Vector<Point>>::new();
+    imgproc::find_contours(
+        mask,
+        &mut cs,
+        imgproc::RETR_EXTERNAL,
+        imgproc::CHAIN_APPROX_SIMPLE,
+        offset,
+    )?;
+    Ok(cs)
+}
+
+/// Splits a region into candies at the cores of its distance transform; `None` when it
+/// has a single core.
+fn split(s: &Shape, frac: f64) -> Result<Option<Vec<Shape>>> {
+    let pad = 2;
+    let r = s.bbox;
+    let (w, h) = (r.width + 2 * pad, r.height + 2 * pad);
+    let mut roi = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
+    let mut one = Vector::<Vector<Point>>::new();
+    one.push(s.contour.clone());
+    imgproc::draw_contours(
+        &mut roi,
+        &one,
+        0,
+        Scalar::all(255.0),
+        imgproc::FILLED,
+        imgproc::LINE_8,
+        &cvcore::no_array(),
+        i32::MAX,
+        Point::new(pad - r.x, pad - r.y),
+    )?;
+    let mut dist = Mat::default();
+    imgproc::distance_transform(&roi, &mut dist, imgproc::DIST_L2, 3, cvcore::CV_32F)?;
+    let mut max = 0.0;
+    cvcore::min_max_loc(
+        &dist,
+        None,
+        Some(&mut max),
+        None,
+        None,
+        &cvcore::no_array(),
+    )?;
+    let mut core = Mat::default();
+    imgproc::threshold(&dist, &mut core, frac * max, 255.0, imgproc::THRESH_BINARY)?;
+    let mut core8 = Mat::default();
+    core.convert_to(&mut core8, cvcore::CV_8U, 1.0, 0.0)?;
+    let mut labels = Mat::default();
+    let mut stats = Mat::default();
+    let mut cents = Mat::default();
+    let n = imgproc::connected_components_with_stats(
+        &core8,
+        &mut labels,
+        &mut stats,
+        &mut cents,
+        8,
+        cvcore::CV_32S,
+    )?;
+    // Ignore crumbs of core (a few pixels on a ragged edge): a real core of a candy that
+    // touches another one is a disc of radius ~ (1 - frac) * max.
+    let min_core = (std::f64::consts::PI * ((1.0 - frac) * max).powi(2) * 0.15).max(4.0);
+    let mut seeds: Vec<(f64, f64)> = Vec::new();
+    for i in 1..n {
+        let area = f64::from(*stats.at_2d::<i32>(i, imgproc::CC_STAT_AREA)?);
+        if area >= min_core {
+            seeds.push((*cents.at_2d::<f64>(i, 0)?, *cents.at_2d::<f64>(i, 1)?));
+        }
+    }
+    if seeds.len() < 2 {
+        return Ok(None);
+    }
+    // Each pixel of the region goes to the nearest core centre.
+    let mut parts: Vec<Mat> = Vec::with_capacity(seeds.len());
+    for _ in &seeds {
+        parts.push(Mat::new_rows_cols_with_default(
+            h,
+            w,
+            cvcore::CV_8UC1,
+            Scalar::all(0.0),
+        )?);
+    }
+    for y in 0..h {
+        let row = roi.at_row::<u8>(y)?;
+        for (x, &v) in row.iter().enumerate() {
+            if v == 0 {
+                continue;
+            }
+            #[allow(clippy::cast_precision_loss, reason = "ROI sizes are small")]
+            let (fx, fy) = (x as f64, f64::from(y));
+            let mut best = 0;
+            let mut best_d = f64::INFINITY;
+            for (k, (sx, sy)) in seeds.iter().enumerate() {
+                let d = (fx - sx).powi(2) + (fy - sy).powi(2);
+                if d < best_d {
+                    best_d = d;
+                    best = k;
+                }
+            }
+            #[allow(clippy::cast_possible_truncation, clippy::cast_possible_wrap, reason = "x < w <= i32::MAX")]
+            let xi = x as i32;
+            *parts[best].at_2d_mut::<u8>(y, xi)? = 255;
+        }
+    }
+    let mut out = Vec::with_capacity(parts.len());
+    for p in &parts {
+        let cs = contours_of(p, Point::new(r.x - pad, r.y - pad))?;
+        // The largest outline of the part is the candy.
+        let mut best: Option<Shape> = None;
+        for c in cs {
+            let sh = shape(c)?;
+            if best.as_ref().is_none_or(|b| sh.area > b.area) {
+                best = Some(sh);
+            }
+        }
+        if let Some(b) = best {
+            out.push(b);
+        }
+    }
+    Ok(Some(out))
+}
+
+fn mean_colour(bgr: &Mat, s: &Shape, format: PixelFormat) -> Result<[f64; 3]> {
+    let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
+    let r = s.bbox & full;
+    if r.width <= 0 || r.height <= 0 {
+        return Ok([0.0; 3]);
+    }
+    let mut m = Mat::new_rows_cols_with_default(r.height, r.width, cvcore::CV_8UC1, Scalar::all(0.0))?;
+    let mut one = Vector::<Vector<Point>>::new();
+    one.push(s.contour.clone());
+    imgproc::draw_contours(
+        &mut m,
+        &one,
+        0,
+        Scalar::all(255.0),
+        imgproc::FILLED,
+        imgproc::LINE_8,
+        &cvcore::no_array(),
+        i32::MAX,
+        Point::new(-r.x, -r.y),
+    )?;
+    let sub = Mat::roi(bgr, r)?;
+    let c = cvcore::mean(&sub, &m)?;
+    Ok(if format == PixelFormat::Rgb {
+        [c[2], c[1], c[0]]
+    } else {
+        [c[0], c[1], c[2]]
+    })
+}
+
+fn run(
+    m: &Mat,
+    format: PixelFormat,
+    params: &DetectorParams,
+    want_debug: bool,
+) -> Result<(Vec<Blob>, Option<Mat>)> {
+    check_input(m, format)?;
+    params.validate()?;
+    let mask = mask(m, format, params)?;
+    let contours = contours_of(&mask, Point::new(0, 0))?;
+    let mut kept: Vec<(Shape, u32)> = Vec::new();
+    let mut rejected: Vec<Vector<Point>> = Vec::new();
+    for c in contours {
+        let s = shape(c)?;
+        if s.area < params.min_area_px {
+            if want_debug {
+                rejected.push(s.contour);
+            }
+            continue;
+        }
+        let parts = if params.split_below_convexity > 0.0 && s.convexity < params.split_below_convexity
+        {
+            split(&s, params.split_core_fraction)?
+        } else {
+            None
+        };
+        let group: Vec<Shape> = parts.unwrap_or_else(|| vec![s]);
+        #[allow(clippy::cast_possible_truncation, reason = "a handful of parts")]
+        let n = group.len() as u32;
+        for p in group {
+            let ok = p.area >= params.min_area_px
+                && p.area <= params.max_area_px
+                && p.circularity >= params.min_circularity
+                && p.convexity >= params.min_convexity;
+            if ok {
+                kept.push((p, n));
+            } else if want_debug {
+                rejected.push(p.contour);
+            }
+        }
+    }
+    let mut blobs = Vec::with_capacity(kept.len());
+    for (s, n) in &kept {
+        blobs.push(Blob {
+            centroid_px: s.centroid,
+            area_px: s.area,
+            circularity: s.circularity,
+            convexity: s.convexity,
+            mean_bgr: mean_colour(m, s, format)?,
+            bbox: [s.bbox.x, s.bbox.y, s.bbox.width, s.bbox.height],
+            split_from: *n,
+        });
+    }
+    blobs.sort_by(|a, b| {
+        (a.centroid_px.y, a.centroid_px.x)
+            .partial_cmp(&(b.centroid_px.y, b.centroid_px.x))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let debug = if want_debug {
+        let mut d = Mat::default();
+        if format == PixelFormat::Rgb {
+            imgproc::cvt_color(m, &mut d, imgproc::COLOR_RGB2BGR, 0)?;
+        } else {
+            m.copy_to(&mut d)?;
+        }
+        let rej: Vector<Vector<Point>> = rejected.into_iter().collect();
+        imgproc::draw_contours(
+            &mut d,
+            &rej,
+            -1,
+            Scalar::new(0.0, 255.0, 255.0, 0.0),
+            1,
+            imgproc::LINE_8,
+            &cvcore::no_array(),
+            i32::MAX,
+            Point::new(0, 0),
+        )?;
+        let acc: Vector<Vector<Point>> = kept.iter().map(|(s, _)| s.contour.clone()).collect();
+        imgproc::draw_contours(
+            &mut d,
+            &acc,
+            -1,
+            Scalar::new(0.0, 255.0, 0.0, 0.0),
+            2,
+            imgproc::LINE_8,
+            &cvcore::no_array(),
+            i32::MAX,
+            Point::new(0, 0),
+        )?;
+        for (i, b) in blobs.iter().enumerate() {
+            #[allow(clippy::cast_possible_truncation, reason = "pixel coordinates")]
+            let c = Point::new(b.centroid_px.x.round() as i32, b.centroid_px.y.round() as i32);
+            imgproc::circle(&mut d, c, 3, Scalar::all(255.0), -1, imgproc::LINE_8, 0)?;
+            imgproc::put_text(
+                &mut d,
+                &format!("{i}"),
+                c + Point::new(6, -6),
+                imgproc::FONT_HERSHEY_SIMPLEX,
+                0.6,
+                Scalar::all(255.0),
+                2,
+                imgproc::LINE_8,
+                false,
+            )?;
+        }
+        Some(d)
+    } else {
+        None
+    };
+    Ok((blobs, debug))
+}

@@ -1,0 +1,27 @@
+//! The arm's camera: find red candies, locate them on the table, calibrate the camera.
+//!
+//! - [`detect`]: HSV colour mask (thresholds as data, red wraps around H = 180),
+//!   morphology, contours, shape filters, splitting of touching candies, centroids.
+//! - [`camera`]: pinhole model with OpenCV distortion, pixel -> ray -> table plane,
+//!   multi-view triangulation, intrinsics files.
+//! - [`calib`]: checkerboard calibration.
+//! - [`capture`]: frames from a V4L2 camera or image files.
+//! - [`scene`]: a seeded renderer of candies on the table (and of checkerboards) seen from
+//!   any camera pose, with ground truth: the test bench of everything above.
+//!
+//! OpenCV stays inside: the API takes [`image::ImageView`] (bytes, width, height, stride)
+//! and returns [`image::Image`], poses are [`arm_core::Pose`] (nalgebra), metres.
+#![warn(missing_docs)]
+
+pub mod calib;
+pub mod camera;
+pub mod capture;
+pub mod detect;
+pub mod error;
+pub mod image;
+pub mod scene;
+
+pub use camera::{CANDY_CENTRE_HEIGHT_M, Intrinsics, Ray, Triangulated};
+pub use detect::{Blob, DetectorParams, HsvRange};
+pub use error::{Error, Result};
+pub use image::{Image, ImageView, PixelFormat};
