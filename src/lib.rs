@@ -4,5 +4,6 @@
 
 pub mod cmd;
 pub mod model_file;
+pub mod record;
 pub mod tasks;
 pub mod urdf;

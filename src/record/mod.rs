@@ -1,0 +1,477 @@
+//! Recording runs as MCAP files (ROS 2 profile, CDR messages), readable by Foxglove, the
+//! rosbag2 tools, `rosbags` and the `mcap` Python package.
+//!
+//! Topics: `/robot_description` (std_msgs/String, the URDF, also an attachment
+//! `robot_description.urdf`), `/tf_static` and `/tf` (tf2_msgs/TFMessage, the URDF tree),
+//! `/joint_states` (sensor_msgs/JointState, measured, with effort),
+//! `/joint_commands` (sensor_msgs/JointState, commanded, with the planned effort),
+//! `/tip_pose` (geometry_msgs/PoseStamped, the measured stylus tip in `base_link`),
+//! `/camera/image/compressed` (sensor_msgs/CompressedImage) and `/camera/annotations`
+//! (foxglove_msgs/ImageAnnotations). Log time = publish time = header stamp. Metadata
+//! record `arm`: the model (TOML), calibration, task, command line and version.
+//!
+//! The file is flushed (chunk closed, bytes handed to the OS) about once a second, so a
+//! killed run loses at most a second; [`Recorder::finish`] writes the summary.
+
+pub mod msgs;
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use arm_core::{ArmModel, Joints, Pose};
+use nalgebra::UnitQuaternion;
+
+use crate::urdf;
+use msgs::{
+    CompressedImage, Header, ImageAnnotations, JointState, PoseMsg, PoseStamped, Quaternion,
+    RosMessage, StringMsg, TfMessage, Time, Transform, TransformStamped, Vector3,
+};
+
+/// Topic names.
+pub mod topics {
+    /// The URDF.
+    pub const ROBOT_DESCRIPTION: &str = "/robot_description";
+    /// Fixed transforms.
+    pub const TF_STATIC: &str = "/tf_static";
+    /// Moving transforms.
+    pub const TF: &str = "/tf";
+    /// Measured joint states.
+    pub const JOINT_STATES: &str = "/joint_states";
+    /// Commanded joint states.
+    pub const JOINT_COMMANDS: &str = "/joint_commands";
+    /// Measured stylus tip pose.
+    pub const TIP_POSE: &str = "/tip_pose";
+    /// Camera images.
+    pub const IMAGE: &str = "/camera/image/compressed";
+    /// Detections drawn on the camera images.
+    pub const ANNOTATIONS: &str = "/camera/annotations";
+}
+
+/// How often the file is flushed.
+pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+
+/// A recording failure.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordError {
+    /// The file cannot be created.
+    #[error("cannot create recording {path}: {source}; check the folder exists and is writable")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Writing the MCAP failed (disk full, ...).
+    #[error("cannot write recording {path}: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+    /// A message could not be encoded.
+    #[error("cannot encode a {topic} message: {source}")]
+    Encode {
+        /// The topic.
+        topic: &'static str,
+        /// Why.
+        source: cdr::Error,
+    },
+    /// The URDF could not be written.
+    #[error("cannot write the URDF for /robot_description: {0}")]
+    Urdf(String),
+}
+
+/// What the recording's metadata says about the run.
+#[derive(Debug, Clone, Default)]
+pub struct RunInfo {
+    /// The task, e.g. `circle`.
+    pub task: String,
+    /// The command line.
+    pub command_line: String,
+    /// The calibration (TOML) or a note that the default is used.
+    pub calibration: String,
+    /// `simulated` or the port.
+    pub target: String,
+}
+
+/// One joint-space sample: angles (rad), rates (rad/s), torques (N m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointSample {
+    /// Angles, rad.
+    pub position: Joints,
+    /// Rates, rad/s.
+    pub velocity: Joints,
+    /// Torques, N m.
+    pub effort: Joints,
+}
+
+/// Counts of what was written.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RecordSummary {
+    /// Messages per topic.
+    pub messages: BTreeMap<String, u64>,
+    /// First and last stamps, ns since the epoch.
+    pub time_range_ns: (u64, u64),
+}
+
+/// Nanoseconds since the Unix epoch, now.
+#[must_use]
+pub fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
+fn quat(p: &Pose) -> Quaternion {
+    let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
+    Quaternion {
+        x: q.i,
+        y: q.j,
+        z: q.k,
+        w: q.w,
+    }
+}
+
+fn vec3(v: &nalgebra::Vector3<f64>) -> Vector3 {
+    Vector3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+fn transform(p: &Pose) -> Transform {
+    Transform {
+        translation: vec3(&p.translation.vector),
+        rotation: quat(p),
+    }
+}
+
+/// An open MCAP recording.
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    path: PathBuf,
+    model: ArmModel,
+    channels: BTreeMap<&'static str, u16>,
+    schemas: BTreeMap<&'static str, u16>,
+    sequence: u32,
+    last_flush: Instant,
+    summary: RecordSummary,
+}
+
+impl Recorder {
+    /// Create `path`, write the metadata, the URDF (message and attachment) and `/tf_static`
+    /// stamped `start_ns` (ns since the epoch).
+    pub fn create(
+        path: &Path,
+        model: &ArmModel,
+        info: &RunInfo,
+        start_ns: u64,
+    ) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|source| RecordError::Create {
+            path: path.to_owned(),
+            source,
+        })?;
+        let mcap_err = |source| RecordError::Mcap {
+            path: path.to_owned(),
+            source,
+        };
+        let writer = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("arm-cli ", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .create(BufWriter::new(file))
+            .map_err(mcap_err)?;
+        let mut rec = Recorder {
+            writer,
+            path: path.to_owned(),
+            model: *model,
+            channels: BTreeMap::new(),
+            schemas: BTreeMap::new(),
+            sequence: 0,
+            last_flush: Instant::now(),
+            summary: RecordSummary {
+                messages: BTreeMap::new(),
+                time_range_ns: (start_ns, start_ns),
+            },
+        };
+        let urdf_text =
+            urdf::urdf_string(model, "dtu_arm").map_err(|e| RecordError::Urdf(e.to_string()))?;
+        let mut meta = BTreeMap::new();
+        meta.insert("task".to_owned(), info.task.clone());
+        meta.insert("command_line".to_owned(), info.command_line.clone());
+        meta.insert("target".to_owned(), info.target.clone());
+        meta.insert("version".to_owned(), env!("CARGO_PKG_VERSION").to_owned());
+        meta.insert(
+            "model_toml".to_owned(),
+            crate::model_file::write_model(model, Some("recorded model")),
+        );
+        meta.insert("calibration".to_owned(), info.calibration.clone());
+        rec.writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "arm".to_owned(),
+                metadata: meta,
+            })
+            .map_err(mcap_err)?;
+        rec.writer
+            .attach(&mcap::Attachment {
+                log_time: start_ns,
+                create_time: start_ns,
+                name: "robot_description.urdf".to_owned(),
+                media_type: "application/xml".to_owned(),
+                data: std::borrow::Cow::Borrowed(urdf_text.as_bytes()),
+            })
+            .map_err(mcap_err)?;
+        rec.publish(
+            topics::ROBOT_DESCRIPTION,
+            start_ns,
+            &StringMsg { data: urdf_text },
+        )?;
+        let stamp = Time::from_nanos(start_ns);
+        let transforms = urdf::static_frames(model)
+            .iter()
+            .map(|f| TransformStamped {
+                header: Header {
+                    stamp,
+                    frame_id: f.parent.to_owned(),
+                },
+                child_frame_id: f.child.to_owned(),
+                transform: transform(&f.transform),
+            })
+            .collect();
+        rec.publish(topics::TF_STATIC, start_ns, &TfMessage { transforms })?;
+        Ok(rec)
+    }
+
+    fn channel<T: RosMessage>(&mut self, topic: &'static str) -> Result<u16, RecordError> {
+        if let Some(id) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let schema_id = match self.schemas.get(T::NAME) {
+            Some(id) => *id,
+            None => {
+                let id = self
+                    .writer
+                    .add_schema(T::NAME, "ros2msg", T::schema().as_bytes())
+                    .map_err(|source| RecordError::Mcap {
+                        path: self.path.clone(),
+                        source,
+                    })?;
+                self.schemas.insert(T::NAME, id);
+                id
+            }
+        };
+        let mut meta = BTreeMap::new();
+        if topic == topics::TF_STATIC || topic == topics::ROBOT_DESCRIPTION {
+            // rosbag2's QoS for latched topics, so late subscribers still get them on replay.
+            meta.insert(
+                "offered_qos_profiles".to_owned(),
+                "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n".to_owned(),
+            );
+        }
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, "cdr", &meta)
+            .map_err(|source| RecordError::Mcap {
+                path: self.path.clone(),
+                source,
+            })?;
+        self.channels.insert(topic, id);
+        Ok(id)
+    }
+
+    /// Write one message on `topic` at `stamp_ns` (log time = publish time = the stamp).
+    pub fn publish<T: RosMessage>(
+        &mut self,
+        topic: &'static str,
+        stamp_ns: u64,
+        msg: &T,
+    ) -> Result<(), RecordError> {
+        let channel_id = self.channel::<T>(topic)?;
+        let data = msgs::encode(msg).map_err(|source| RecordError::Encode { topic, source })?;
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id,
+                    sequence: self.sequence,
+                    log_time: stamp_ns,
+                    publish_time: stamp_ns,
+                },
+                &data,
+            )
+            .map_err(|source| RecordError::Mcap {
+                path: self.path.clone(),
+                source,
+            })?;
+        *self.summary.messages.entry(topic.to_owned()).or_insert(0) += 1;
+        let (lo, hi) = &mut self.summary.time_range_ns;
+        *lo = (*lo).min(stamp_ns);
+        *hi = (*hi).max(stamp_ns);
+        if self.last_flush.elapsed() >= FLUSH_PERIOD {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Close the current chunk and hand the bytes to the OS.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.last_flush = Instant::now();
+        self.writer.flush().map_err(|source| RecordError::Mcap {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    fn joint_state(stamp_ns: u64, s: &JointSample) -> JointState {
+        JointState {
+            header: Header {
+                stamp: Time::from_nanos(stamp_ns),
+                frame_id: String::new(),
+            },
+            name: urdf::JOINTS.iter().map(|s| (*s).to_owned()).collect(),
+            position: s.position.as_slice().to_vec(),
+            velocity: s.velocity.as_slice().to_vec(),
+            effort: s.effort.as_slice().to_vec(),
+        }
+    }
+
+    /// Record one control cycle: `/joint_commands`, `/joint_states`, `/tf` and `/tip_pose`
+    /// (the last two from forward kinematics of the measured angles).
+    pub fn record_cycle(
+        &mut self,
+        stamp_ns: u64,
+        commanded: &JointSample,
+        measured: &JointSample,
+    ) -> Result<(), RecordError> {
+        self.publish(
+            topics::JOINT_COMMANDS,
+            stamp_ns,
+            &Self::joint_state(stamp_ns, commanded),
+        )?;
+        self.publish(
+            topics::JOINT_STATES,
+            stamp_ns,
+            &Self::joint_state(stamp_ns, measured),
+        )?;
+        let stamp = Time::from_nanos(stamp_ns);
+        let transforms = urdf::joint_frames(&self.model, &measured.position)
+            .iter()
+            .map(|f| TransformStamped {
+                header: Header {
+                    stamp,
+                    frame_id: f.parent.to_owned(),
+                },
+                child_frame_id: f.child.to_owned(),
+                transform: transform(&f.transform),
+            })
+            .collect();
+        self.publish(topics::TF, stamp_ns, &TfMessage { transforms })?;
+        let tip = arm_core::forward(&self.model, &measured.position).stylus(&self.model);
+        self.publish(
+            topics::TIP_POSE,
+            stamp_ns,
+            &PoseStamped {
+                header: Header {
+                    stamp,
+                    frame_id: urdf::BASE_LINK.to_owned(),
+                },
+                pose: PoseMsg {
+                    position: vec3(&tip.translation.vector),
+                    orientation: quat(&tip),
+                },
+            },
+        )
+    }
+
+    /// Record a camera image (`format` "png" or "jpeg") seen from `camera_optical`.
+    pub fn record_image(
+        &mut self,
+        stamp_ns: u64,
+        format: &str,
+        data: Vec<u8>,
+    ) -> Result<(), RecordError> {
+        self.publish(
+            topics::IMAGE,
+            stamp_ns,
+            &CompressedImage {
+                header: Header {
+                    stamp: Time::from_nanos(stamp_ns),
+                    frame_id: urdf::CAMERA_OPTICAL.to_owned(),
+                },
+                format: format.to_owned(),
+                data,
+            },
+        )
+    }
+
+    /// Record annotations of the image stamped `stamp_ns`.
+    pub fn record_annotations(
+        &mut self,
+        stamp_ns: u64,
+        annotations: &ImageAnnotations,
+    ) -> Result<(), RecordError> {
+        self.publish(topics::ANNOTATIONS, stamp_ns, annotations)
+    }
+
+    /// The file being written.
+    #[must_use]
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Write the summary and close the file.
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        self.writer.finish().map_err(|source| RecordError::Mcap {
+            path: self.path.clone(),
+            source,
+        })?;
+        Ok(self.summary.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_reads_back() {
+        let dir = std::env::temp_dir().join(format!("arm-record-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.mcap");
+        let model = ArmModel::dtu();
+        let mut rec = Recorder::create(&path, &model, &RunInfo::default(), 1_000).unwrap();
+        let s = JointSample {
+            position: Joints::new(0.1, 1.2, -0.3, 0.4),
+            velocity: Joints::zeros(),
+            effort: Joints::zeros(),
+        };
+        for k in 0..10u64 {
+            rec.record_cycle(2_000 + k, &s, &s).unwrap();
+        }
+        let summary = rec.finish().unwrap();
+        assert_eq!(summary.messages["/joint_states"], 10);
+        let bytes = std::fs::read(&path).unwrap();
+        let mut tips = 0;
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            assert_eq!(m.log_time, m.publish_time);
+            if m.channel.topic == topics::TIP_POSE {
+                let p: PoseStamped = cdr::deserialize(&m.data).unwrap();
+                let want = arm_core::forward(&model, &s.position).stylus(&model);
+                assert!((p.pose.position.x - want.translation.vector.x).abs() < 1e-15);
+                let stamp = u64::try_from(p.header.stamp.sec).unwrap() * 1_000_000_000
+                    + u64::from(p.header.stamp.nanosec);
+                assert_eq!(stamp, m.log_time);
+                tips += 1;
+            }
+        }
+        assert_eq!(tips, 10);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
