@@ -5,4 +5,3 @@ mod common;
 mod dynamics;
 mod kinematics;
 mod vectors;
-mod scratch_tmp;

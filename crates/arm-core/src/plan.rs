@@ -1,0 +1,666 @@
+//! The whole circle plan of problems 3 and 6-10 in one allocation-free call: the circle's
+//! configurations, knots, the interpolated joint trajectory, its samples with the tip's
+//! deviation from the exact circle, condition numbers, and static and dynamic torques.
+//!
+//! ```
+//! use arm_core::{ArmModel, plan::{DefaultPlan, PlanConfig, plan}};
+//! let p: DefaultPlan = plan(&ArmModel::dtu(), &PlanConfig::default()).unwrap();
+//! // Problem 6 as given (5 knots, zero knot accelerations) misses the circle by mm.
+//! assert!(p.deviation.max > 1e-3 && p.deviation.max < 5e-3);
+//! ```
+
+use nalgebra::Vector3;
+
+use crate::circle::{Circle, circle_configurations};
+use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
+use crate::error::{Error, check_finite};
+use crate::fk::{Kinematics, forward};
+use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
+use crate::jacobian::{
+    Jacobian, condition_from, inverse_velocity, jacobian_stylus, singular_values,
+};
+use crate::math::sqrt;
+use crate::model::{ArmModel, Joints};
+use crate::rnea::rnea;
+use crate::trajectory::{
+    CubicSpline, JointState, QuinticTrajectory, SplineEnds, State, TipKnot, inverse_acceleration,
+    joint_knots,
+};
+
+/// How the joint trajectory passes between the knots.
+///
+/// Every interpolant but [`Interpolant::Quintic`] separates the path's shape from its
+/// timing: the shape is a function of the circle angle phi, the timing a time law phi(t)
+/// of quintic segments through the knot angles with the knot speeds (at rest at both ends,
+/// zero angular accelerations at the knots). The arm then starts and stops at rest without
+/// distorting the shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Interpolant {
+    /// Quintic joint segments with the knot velocities from inverse velocity and zero joint
+    /// accelerations at every knot (problem 6 as the assignment poses it).
+    Quintic,
+    /// A C2 cubic spline of the joint angles over phi through the knot configurations,
+    /// clamped with the exact `dq/dphi` at both ends; its accelerations come out of the fit.
+    JointSpline,
+    /// A C2 cubic spline of the tip position over phi through the knot points (task
+    /// space), clamped with the circle's tangent at both ends, and IK at every sample.
+    TaskSpline,
+    /// The exact circle at phi(t) with IK at every sample (the ideal the others approach).
+    ExactCircle,
+}
+
+/// The inputs of a circle plan. [`PlanConfig::default`] is the assignment's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanConfig {
+    /// The circle (problem 3).
+    pub circle: Circle,
+    /// Stylus pitch along the circle, rad (0 = horizontal).
+    pub pitch: f64,
+    /// IK branch of the first configuration (later ones follow the closest solution).
+    pub branch: Branch,
+    /// Number of configurations of problem 3 (37: phi_j = 2 pi j / 36).
+    pub configurations: usize,
+    /// Number of knots, evenly spaced on the circle from phi = 0 to 2 pi (5 for problem 6:
+    /// j = 0, 9, 18, 27, 36).
+    pub knots: usize,
+    /// Time between knots, s (2 s for problem 6).
+    pub segment_time: f64,
+    /// Tip speed at the inner knots, m/s, along the circle's tangent (27 mm/s for problem
+    /// 6; the arm rests at the first and last knot).
+    pub knot_speed: f64,
+    /// Number of samples over the whole trajectory, both ends included (problem 7: 100).
+    pub samples: usize,
+    /// The interpolant.
+    pub interpolant: Interpolant,
+    /// Weight of a payload at the stylus tip, N, acting along gravity (problem 9: 1 N).
+    pub payload: f64,
+    /// A sample counts as near-singular when the condition number (mm units, see
+    /// [`condition_mm`]) exceeds this.
+    pub singular_threshold: f64,
+    /// Stall torque of the servos, N m.
+    pub stall_torque: f64,
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        PlanConfig {
+            circle: Circle::dtu(),
+            pitch: 0.0,
+            branch: Branch::FRONT_UP,
+            configurations: 37,
+            knots: 5,
+            segment_time: 2.0,
+            knot_speed: 0.027,
+            samples: 100,
+            interpolant: Interpolant::Quintic,
+            payload: 1.0,
+            singular_threshold: 1.0e3,
+            stall_torque: AX12A_STALL_TORQUE,
+        }
+    }
+}
+
+impl PlanConfig {
+    /// Check every field; the error says which and what is accepted.
+    pub fn validate(&self) -> Result<(), Error> {
+        self.circle.validate()?;
+        check_finite(
+            &[
+                self.pitch,
+                self.segment_time,
+                self.knot_speed,
+                self.payload,
+                self.singular_threshold,
+                self.stall_torque,
+            ],
+            "plan settings",
+        )?;
+        let bad = |what, reason| Err(Error::InvalidInput { what, reason });
+        if self.configurations < 2 {
+            return bad("number of configurations", "at least 2 are needed");
+        }
+        if self.knots < 2 {
+            return bad(
+                "number of knots",
+                "at least 2 are needed (first and last point)",
+            );
+        }
+        if self.samples < 2 {
+            return bad("number of samples", "at least 2 are needed (both ends)");
+        }
+        if self.segment_time <= 0.0 {
+            return bad("segment time", "it must be positive (seconds)");
+        }
+        if self.knot_speed < 0.0 {
+            return bad("knot speed", "it must not be negative (m/s)");
+        }
+        if self.payload < 0.0 {
+            return bad(
+                "payload",
+                "it is a weight in newtons and must not be negative",
+            );
+        }
+        if self.singular_threshold <= 1.0 {
+            return bad(
+                "singularity threshold",
+                "a condition number is >= 1: give a larger one",
+            );
+        }
+        if self.stall_torque <= 0.0 {
+            return bad("stall torque", "it must be positive (N m)");
+        }
+        Ok(())
+    }
+}
+
+/// Condition number and smallest singular value of the stylus Jacobian with its linear
+/// rows in millimetres (the report's units), so that the linear and angular rows weigh
+/// alike for this arm.
+pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
+    let mut jm = *j;
+    for c in 0..4 {
+        for r in 0..3 {
+            jm[(r, c)] *= 1000.0;
+        }
+    }
+    let s = singular_values(&jm)?;
+    Ok((condition_from(&s), s[3]))
+}
+
+/// Distance (m) from a point to a circle: the in-plane radial miss and the out-of-plane
+/// offset combined.
+#[must_use]
+pub fn circle_distance(circle: &Circle, p: &Vector3<f64>) -> f64 {
+    let d = p - circle.centre;
+    let a = d.dot(&circle.u);
+    let b = d.dot(&circle.v);
+    let n = d - circle.u * a - circle.v * b;
+    let radial = sqrt(a * a + b * b) - circle.radius;
+    sqrt(radial * radial + n.norm_squared())
+}
+
+/// One configuration of problem 3 with its conditioning (problem 8) and statics (problem 9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConfigPoint {
+    /// Circle angle, rad.
+    pub phi: f64,
+    /// Joint angles, rad.
+    pub q: Joints,
+    /// Condition number of the stylus Jacobian (mm units).
+    pub condition: f64,
+    /// Its smallest singular value (mm/rad for the linear part).
+    pub sigma_min: f64,
+    /// `J^T F` for the payload weight F at the tip (problem 9's convention), N m.
+    pub tau_payload: Joints,
+    /// Gravity torques of the arm's own links, N m.
+    pub tau_gravity: Joints,
+}
+
+/// One sample of the interpolated trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Time, s.
+    pub t: f64,
+    /// Joint state.
+    pub state: JointState,
+    /// Tip position, m, base frame.
+    pub tip: Vector3<f64>,
+    /// Distance of the tip from the exact circle, m.
+    pub deviation: f64,
+    /// Condition number of the stylus Jacobian (mm units).
+    pub condition: f64,
+    /// Its smallest singular value.
+    pub sigma_min: f64,
+    /// Inverse dynamics `D q'' + C q' + g` of the arm itself, N m.
+    pub tau: Joints,
+    /// The gravity part g(q), N m.
+    pub tau_gravity: Joints,
+    /// `J^T F` of the payload weight (problem 9's convention), N m.
+    pub tau_payload: Joints,
+}
+
+impl Sample {
+    /// The torque the servos must give to follow the sample while holding the payload:
+    /// `tau - J^T F`, N m.
+    #[must_use]
+    pub fn tau_total(&self) -> Joints {
+        self.tau - self.tau_payload
+    }
+}
+
+const ZERO_STATE: JointState = State {
+    q: Joints::new(0.0, 0.0, 0.0, 0.0),
+    qd: Joints::new(0.0, 0.0, 0.0, 0.0),
+    qdd: Joints::new(0.0, 0.0, 0.0, 0.0),
+};
+
+const ZERO_SAMPLE: Sample = Sample {
+    t: 0.0,
+    state: ZERO_STATE,
+    tip: Vector3::new(0.0, 0.0, 0.0),
+    deviation: 0.0,
+    condition: 0.0,
+    sigma_min: 0.0,
+    tau: Joints::new(0.0, 0.0, 0.0, 0.0),
+    tau_gravity: Joints::new(0.0, 0.0, 0.0, 0.0),
+    tau_payload: Joints::new(0.0, 0.0, 0.0, 0.0),
+};
+
+const ZERO_CONFIG: ConfigPoint = ConfigPoint {
+    phi: 0.0,
+    q: Joints::new(0.0, 0.0, 0.0, 0.0),
+    condition: 0.0,
+    sigma_min: 0.0,
+    tau_payload: Joints::new(0.0, 0.0, 0.0, 0.0),
+    tau_gravity: Joints::new(0.0, 0.0, 0.0, 0.0),
+};
+
+/// The deviation of the sampled tip path from the exact circle (problem 7), m.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Deviation {
+    /// Largest distance, m.
+    pub max: f64,
+    /// Root mean square over the samples, m.
+    pub rms: f64,
+    /// Index of the sample with the largest distance.
+    pub worst_sample: usize,
+}
+
+/// Conditioning along a set of configurations (problem 8).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Conditioning {
+    /// Smallest condition number.
+    pub min_condition: f64,
+    /// Largest condition number.
+    pub max_condition: f64,
+    /// Smallest singular value met.
+    pub min_sigma: f64,
+    /// Number of points above the threshold.
+    pub near_singular: usize,
+}
+
+impl Conditioning {
+    fn new() -> Self {
+        Conditioning {
+            min_condition: f64::INFINITY,
+            max_condition: 0.0,
+            min_sigma: f64::INFINITY,
+            near_singular: 0,
+        }
+    }
+
+    fn add(&mut self, condition: f64, sigma_min: f64, threshold: f64) {
+        self.min_condition = self.min_condition.min(condition);
+        self.max_condition = self.max_condition.max(condition);
+        self.min_sigma = self.min_sigma.min(sigma_min);
+        if condition > threshold || condition.is_nan() {
+            self.near_singular += 1;
+        }
+    }
+
+    /// `true` when some point is above the threshold.
+    #[must_use]
+    pub fn singular(&self) -> bool {
+        self.near_singular > 0
+    }
+}
+
+/// Peak torques (absolute values per joint, N m) and the stall margin (problems 9, 10).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorquePeaks {
+    /// Largest |g(q)| along the samples: the arm holding itself still.
+    pub gravity: Joints,
+    /// Largest |J^T F| of the payload along the samples.
+    pub payload: Joints,
+    /// Largest |D q'' + C q' + g| along the samples: the arm moving.
+    pub dynamic: Joints,
+    /// Largest |tau - J^T F|: moving and holding the payload.
+    pub total: Joints,
+    /// The joint (1-based) with the largest total peak.
+    pub worst_joint: usize,
+    /// The stall torque divided by the largest total peak (how many times over the servos
+    /// could carry the load); above 1 the servos can hold it.
+    pub stall_ratio: f64,
+    /// Stall torque minus the largest total peak, N m.
+    pub stall_margin: f64,
+}
+
+/// The path between the knots, by interpolant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum JointPath<const K: usize> {
+    /// Quintic joint segments ([`Interpolant::Quintic`]).
+    Quintic(QuinticTrajectory<K>),
+    /// Joint angles over phi, and the time law phi(t) ([`Interpolant::JointSpline`]).
+    JointSpline(CubicSpline<K>, QuinticTrajectory<K, 1>),
+    /// Tip position over phi, and the time law ([`Interpolant::TaskSpline`]).
+    TaskSpline(CubicSpline<K, 3>, QuinticTrajectory<K, 1>),
+    /// The time law alone ([`Interpolant::ExactCircle`]).
+    ExactCircle(QuinticTrajectory<K, 1>),
+}
+
+impl<const K: usize> JointPath<K> {
+    /// Total duration, s.
+    #[must_use]
+    pub fn duration(&self) -> f64 {
+        match self {
+            JointPath::Quintic(t) => t.duration(),
+            JointPath::JointSpline(_, law)
+            | JointPath::TaskSpline(_, law)
+            | JointPath::ExactCircle(law) => law.duration(),
+        }
+    }
+}
+
+/// A whole circle plan with room for `K` knots and configurations and `S` samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CirclePlan<const K: usize, const S: usize> {
+    /// The settings it was made with.
+    pub config: PlanConfig,
+    configs: [ConfigPoint; K],
+    n_configs: usize,
+    knots: [JointState; K],
+    n_knots: usize,
+    /// The interpolated path.
+    pub path: JointPath<K>,
+    samples: [Sample; S],
+    n_samples: usize,
+    /// Deviation of the sampled tip path from the circle (problem 7).
+    pub deviation: Deviation,
+    /// Conditioning along the configurations of problem 3.
+    pub circle_conditioning: Conditioning,
+    /// Conditioning along the samples.
+    pub path_conditioning: Conditioning,
+    /// Peak torques along the samples.
+    pub torques: TorquePeaks,
+}
+
+/// Room for the default plan: 37 configurations, up to 37 knots, 100 samples.
+pub type DefaultPlan = CirclePlan<37, 100>;
+
+impl<const K: usize, const S: usize> CirclePlan<K, S> {
+    /// The configurations of problem 3.
+    #[must_use]
+    pub fn configurations(&self) -> &[ConfigPoint] {
+        &self.configs[..self.n_configs]
+    }
+
+    /// The joint knots (positions, rates, accelerations).
+    #[must_use]
+    pub fn knots(&self) -> &[JointState] {
+        &self.knots[..self.n_knots]
+    }
+
+    /// The samples.
+    #[must_use]
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples[..self.n_samples]
+    }
+
+    /// The quintic segments (A, B, C, D for problem 6) when the interpolant is quintic.
+    #[must_use]
+    pub fn segments(&self) -> Option<&[crate::trajectory::Quintic]> {
+        match &self.path {
+            JointPath::Quintic(t) => Some(t.segments()),
+            _ => None,
+        }
+    }
+}
+
+fn capacity(needed: usize, capacity: usize) -> Result<(), Error> {
+    if needed > capacity {
+        Err(Error::Capacity { needed, capacity })
+    } else {
+        Ok(())
+    }
+}
+
+/// `J^T F` (N m) for a weight of `payload` newtons along gravity at the stylus tip.
+fn payload_torques(model: &ArmModel, j: &Jacobian, payload: f64) -> Joints {
+    let gn = model.gravity.norm();
+    let f = if gn > 0.0 {
+        model.gravity * (payload / gn)
+    } else {
+        Vector3::zeros()
+    };
+    j.fixed_view::<3, 4>(0, 0).transpose() * f
+}
+
+/// Compute the whole plan. Fails with [`Error::Capacity`] when the configuration, knot or
+/// sample count exceeds `K` or `S`, and with an [`Error::AtPoint`] naming the first point
+/// (configuration, knot or sample) that cannot be reached or inverted.
+pub fn plan<const K: usize, const S: usize>(
+    model: &ArmModel,
+    cfg: &PlanConfig,
+) -> Result<CirclePlan<K, S>, Error> {
+    model.validate()?;
+    cfg.validate()?;
+    capacity(cfg.configurations, K)?;
+    capacity(cfg.knots, K)?;
+    capacity(cfg.samples, S)?;
+    let circle = &cfg.circle;
+
+    // Problem 3, 8, 9 on the circle's configurations.
+    let mut qs = [Joints::zeros(); K];
+    let nc = cfg.configurations;
+    circle_configurations(model, circle, cfg.pitch, cfg.branch, &mut qs[..nc])?;
+    let mut configs = [ZERO_CONFIG; K];
+    let mut circle_conditioning = Conditioning::new();
+    for (j, (slot, q)) in configs.iter_mut().zip(qs.iter()).take(nc).enumerate() {
+        let kin = forward(model, q);
+        let jac = jacobian_stylus(model, &kin);
+        let (condition, sigma_min) = condition_mm(&jac).map_err(|e| e.at(j))?;
+        circle_conditioning.add(condition, sigma_min, cfg.singular_threshold);
+        *slot = ConfigPoint {
+            phi: Circle::sample_angle(j, nc),
+            q: *q,
+            condition,
+            sigma_min,
+            tau_payload: payload_torques(model, &jac, cfg.payload),
+            tau_gravity: gravity(model, &kin),
+        };
+    }
+
+    // Knots: evenly spaced on the circle, tangent velocity, at rest at both ends.
+    let nk = cfg.knots;
+    let mut tip_knots = [TipKnot {
+        target: TipTarget::new(0.0, 0.0, 0.0, 0.0),
+        velocity: Vector3::zeros(),
+        pitch_rate: 0.0,
+    }; K];
+    let phi_rate = cfg.knot_speed / circle.radius;
+    let mut phi_knots = [State::<1>::rest(nalgebra::Vector1::zeros()); K];
+    for (k, slot) in tip_knots.iter_mut().take(nk).enumerate() {
+        let phi = Circle::sample_angle(k, nk);
+        let rate = if k == 0 || k == nk - 1 { 0.0 } else { phi_rate };
+        *slot = TipKnot {
+            target: TipTarget {
+                position: circle.point(phi),
+                pitch: cfg.pitch,
+            },
+            velocity: circle.tangent(phi) * rate,
+            pitch_rate: 0.0,
+        };
+        phi_knots[k] = State {
+            q: nalgebra::Vector1::new(phi),
+            qd: nalgebra::Vector1::new(rate),
+            qdd: nalgebra::Vector1::zeros(),
+        };
+    }
+    let mut knots = [ZERO_STATE; K];
+    joint_knots(model, &tip_knots[..nk], cfg.branch, &mut knots[..nk])?;
+
+    let step = Circle::sample_angle(1, nk);
+    let law = || QuinticTrajectory::<K, 1>::through(&phi_knots[..nk], cfg.segment_time);
+    let path = match cfg.interpolant {
+        Interpolant::Quintic => {
+            JointPath::Quintic(QuinticTrajectory::through(&knots[..nk], cfg.segment_time)?)
+        }
+        Interpolant::JointSpline => {
+            let mut pts = [Joints::zeros(); K];
+            for (p, k) in pts.iter_mut().zip(knots.iter()).take(nk) {
+                *p = k.q;
+            }
+            // dq/dphi at the ends: the joint rates for the unit-rate tangent.
+            let slope = |q: &Joints, phi: f64| {
+                inverse_velocity(model, &forward(model, q), &circle.tangent(phi), 0.0)
+            };
+            let ends = SplineEnds::Clamped {
+                start: slope(&pts[0], 0.0).map_err(|e| e.at(0))?,
+                end: slope(&pts[nk - 1], Circle::sample_angle(nk - 1, nk))
+                    .map_err(|e| e.at(nk - 1))?,
+            };
+            JointPath::JointSpline(CubicSpline::through(&pts[..nk], step, ends)?, law()?)
+        }
+        Interpolant::TaskSpline => {
+            let mut pts = [Vector3::zeros(); K];
+            for (p, k) in pts.iter_mut().zip(tip_knots.iter()).take(nk) {
+                *p = k.target.position;
+            }
+            let ends = SplineEnds::Clamped {
+                start: circle.tangent(0.0),
+                end: circle.tangent(Circle::sample_angle(nk - 1, nk)),
+            };
+            JointPath::TaskSpline(CubicSpline::through(&pts[..nk], step, ends)?, law()?)
+        }
+        Interpolant::ExactCircle => JointPath::ExactCircle(law()?),
+    };
+
+    // Samples (problems 7, 8, 10).
+    let ns = cfg.samples;
+    let total = path.duration();
+    let mut samples = [ZERO_SAMPLE; S];
+    let mut path_conditioning = Conditioning::new();
+    let mut deviation = Deviation::default();
+    let mut sum_sq = 0.0;
+    let mut prev_q = knots[0].q;
+    for (i, slot) in samples.iter_mut().take(ns).enumerate() {
+        let t = total * (i as f64) / ((ns - 1) as f64);
+        let (state, kin) = match &path {
+            JointPath::Quintic(traj) => {
+                let s = traj.eval(t);
+                (s, forward(model, &s.q))
+            }
+            JointPath::JointSpline(sp, law) => {
+                let phi = law.eval(t);
+                let g = sp.eval(phi.q[0]);
+                let (pd, pdd) = (phi.qd[0], phi.qdd[0]);
+                let s = State {
+                    q: g.q,
+                    qd: g.qd * pd,
+                    qdd: g.qdd * (pd * pd) + g.qd * pdd,
+                };
+                (s, forward(model, &s.q))
+            }
+            JointPath::TaskSpline(sp, law) => {
+                let phi = law.eval(t);
+                let g = sp.eval(phi.q[0]);
+                let (pd, pdd) = (phi.qd[0], phi.qdd[0]);
+                let tip = State {
+                    q: g.q,
+                    qd: g.qd * pd,
+                    qdd: g.qdd * (pd * pd) + g.qd * pdd,
+                };
+                task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?
+            }
+            JointPath::ExactCircle(law) => {
+                let phi = law.eval(t);
+                let (p, pd, pdd) = (phi.q[0], phi.qd[0], phi.qdd[0]);
+                let tip = State {
+                    q: circle.point(p),
+                    qd: circle.tangent(p) * pd,
+                    qdd: circle.tangent(p) * pdd + circle.curvature_vector(p) * (pd * pd),
+                };
+                task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?
+            }
+        };
+        prev_q = state.q;
+        let tip = kin.stylus(model).translation.vector;
+        let dev = circle_distance(circle, &tip);
+        sum_sq += dev * dev;
+        if dev > deviation.max {
+            deviation.max = dev;
+            deviation.worst_sample = i;
+        }
+        let jac = jacobian_stylus(model, &kin);
+        let (condition, sigma_min) = condition_mm(&jac).map_err(|e| e.at(i))?;
+        path_conditioning.add(condition, sigma_min, cfg.singular_threshold);
+        *slot = Sample {
+            t,
+            state,
+            tip,
+            deviation: dev,
+            condition,
+            sigma_min,
+            tau: rnea(model, &state.q, &state.qd, &state.qdd),
+            tau_gravity: gravity(model, &kin),
+            tau_payload: payload_torques(model, &jac, cfg.payload),
+        };
+    }
+    deviation.rms = sqrt(sum_sq / ns as f64);
+    let torques = torque_peaks(&samples[..ns], cfg.stall_torque);
+
+    Ok(CirclePlan {
+        config: *cfg,
+        configs,
+        n_configs: nc,
+        knots,
+        n_knots: nk,
+        path,
+        samples,
+        n_samples: ns,
+        deviation,
+        circle_conditioning,
+        path_conditioning,
+        torques,
+    })
+}
+
+/// The joint state for a tip state (position, velocity, acceleration; m, m/s, m/s^2) at
+/// the plan's pitch: IK (the solution closest to the previous sample), inverse velocity,
+/// inverse acceleration.
+fn task_space_state(
+    model: &ArmModel,
+    cfg: &PlanConfig,
+    tip: &State<3>,
+    prev: &Joints,
+) -> Result<(JointState, Kinematics), Error> {
+    let target = TipTarget {
+        position: tip.q,
+        pitch: cfg.pitch,
+    };
+    let sol = match ik_closest(model, &target, prev) {
+        Ok(s) => s,
+        Err(_) => ik_branch(model, &target, cfg.branch)?,
+    };
+    let q = sol.valid()?;
+    let kin = forward(model, &q);
+    let qd = inverse_velocity(model, &kin, &tip.qd, 0.0)?;
+    let qdd = inverse_acceleration(model, &kin, &qd, &tip.qdd, 0.0)?;
+    Ok((State { q, qd, qdd }, kin))
+}
+
+fn torque_peaks(samples: &[Sample], stall: f64) -> TorquePeaks {
+    let peak = |f: &dyn Fn(&Sample) -> Joints| {
+        samples.iter().fold(Joints::zeros(), |acc, s| {
+            acc.zip_map(&f(s), |a, b| a.max(b.abs()))
+        })
+    };
+    let gravity = peak(&|s| s.tau_gravity);
+    let payload = peak(&|s| s.tau_payload);
+    let dynamic = peak(&|s| s.tau);
+    let total = peak(&|s| s.tau_total());
+    let (worst, max) = total.argmax();
+    TorquePeaks {
+        gravity,
+        payload,
+        dynamic,
+        total,
+        worst_joint: worst + 1,
+        stall_ratio: if max > 0.0 {
+            stall / max
+        } else {
+            f64::INFINITY
+        },
+        stall_margin: stall - max,
+    }
+}
