@@ -31,6 +31,9 @@ pub struct CircleArgs {
     /// Print JSON instead of tables.
     #[arg(long)]
     pub json: bool,
+    /// Running on an arm, recording, plots.
+    #[command(flatten)]
+    pub run: crate::tasks::run_circle::RunArgs,
 }
 
 #[derive(Serialize)]
@@ -71,7 +74,7 @@ pub fn run(args: &CircleArgs) -> Result<()> {
         return Ok(());
     }
     print_table(&report);
-    Ok(())
+    crate::tasks::run_circle::after_plan(&model, &p.circle, p.pitch, &args.run)
 }
 
 fn print_table(r: &CircleReport) {

@@ -1,3 +1,6 @@
 //! The tasks behind the commands, as plain functions returning serialisable results.
 
 pub mod circle;
+pub mod figures;
+pub mod run_circle;
+pub mod target;

@@ -1,0 +1,223 @@
+//! The figures of problems 7-10 (`--plots DIR`): tip path against the exact circle for
+//! the assignment's 5-knot quintic and for an improved plan, joint trajectories,
+//! condition numbers along both paths, static torques against phi and dynamic torques
+//! against time.
+
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use arm_core::ArmModel;
+use arm_core::plan::{CirclePlan, PlanConfig, plan};
+
+use crate::plots::{Figure, Mark, Series, save};
+
+/// Samples of the plotted plans.
+pub const PLOT_SAMPLES: usize = 401;
+/// Knots of the improved plan (every configuration of problem 3 is a knot).
+pub const IMPROVED_KNOTS: usize = 37;
+
+/// A plan with room for 37 configurations and knots and [`PLOT_SAMPLES`] samples.
+pub type PlotPlan = CirclePlan<37, PLOT_SAMPLES>;
+
+/// The assignment's plan (problem 6) and the improved one, sampled for plotting.
+pub fn plans(model: &ArmModel, base: &PlanConfig) -> Result<(Box<PlotPlan>, Box<PlotPlan>)> {
+    let five = PlanConfig {
+        samples: PLOT_SAMPLES,
+        ..*base
+    };
+    let total = base.segment_time * (base.knots.saturating_sub(1)) as f64;
+    let improved = PlanConfig {
+        knots: IMPROVED_KNOTS,
+        segment_time: total / (IMPROVED_KNOTS - 1) as f64,
+        // The mean tip speed of going round once in the same total time.
+        knot_speed: 2.0 * PI * base.circle.radius / total,
+        ..five
+    };
+    let a = plan::<37, PLOT_SAMPLES>(model, &five).context("cannot plan the 5-knot circle")?;
+    let b =
+        plan::<37, PLOT_SAMPLES>(model, &improved).context("cannot plan the improved circle")?;
+    Ok((Box::new(a), Box::new(b)))
+}
+
+/// The circle angle of a point (rad, 0..2 pi) in the circle's own (u, v) axes.
+fn phi_of(cfg: &PlanConfig, p: &nalgebra::Vector3<f64>) -> f64 {
+    let d = p - cfg.circle.centre;
+    let a = d.dot(&cfg.circle.v).atan2(d.dot(&cfg.circle.u));
+    if a < 0.0 { a + 2.0 * PI } else { a }
+}
+
+const MM: f64 = 1000.0;
+
+/// Build every circle figure (no drawing).
+#[must_use]
+pub fn circle_figures(five: &PlotPlan, improved: &PlotPlan) -> Vec<Figure> {
+    let cfg = &five.config;
+    let c = &cfg.circle;
+    // Tip path in the circle's plane: horizontal u (y0 for the DTU circle), vertical v (z0).
+    let uv = |p: &nalgebra::Vector3<f64>| {
+        let d = p - c.centre;
+        (d.dot(&c.u) * MM, d.dot(&c.v) * MM)
+    };
+    let exact: Vec<_> = (0..=360)
+        .map(|k| uv(&c.point(f64::from(k) * PI / 180.0)))
+        .collect();
+    let tip_five: Vec<_> = five.samples().iter().map(|s| uv(&s.tip)).collect();
+    let tip_improved: Vec<_> = improved.samples().iter().map(|s| uv(&s.tip)).collect();
+    let knot_pts: Vec<_> = (0..cfg.knots)
+        .map(|k| uv(&c.point(2.0 * PI * k as f64 / (cfg.knots - 1) as f64)))
+        .collect();
+    let mut tip = Figure::new(
+        "tip_path",
+        "Problem 7: stylus tip path against the exact circle",
+        "along u (y0 here), mm from the centre",
+        "along v (z0 here), mm from the centre",
+    )
+    .with(
+        Series::line(format!("exact circle, R = {:.0} mm", c.radius * MM), exact)
+            .with_mark(Mark::Reference),
+    )
+    .with(Series::line(
+        format!(
+            "{} knots, quintic (max dev {:.2} mm)",
+            cfg.knots,
+            five.deviation.max * MM
+        ),
+        tip_five,
+    ))
+    .with(Series::line(
+        format!(
+            "{} knots, quintic (max dev {:.3} mm)",
+            improved.config.knots,
+            improved.deviation.max * MM
+        ),
+        tip_improved,
+    ))
+    .with(Series::line("knots", knot_pts).with_mark(Mark::Points));
+    tip.equal_aspect = true;
+
+    let dev = |p: &PlotPlan| -> Vec<(f64, f64)> {
+        p.samples()
+            .iter()
+            .map(|s| (s.t, s.deviation * MM))
+            .collect()
+    };
+    let deviation = Figure::new(
+        "tip_deviation",
+        "Problem 7: distance of the tip from the exact circle",
+        "time, s",
+        "deviation, mm",
+    )
+    .with(Series::line(format!("{} knots", cfg.knots), dev(five)))
+    .with(Series::line(
+        format!("{} knots", improved.config.knots),
+        dev(improved),
+    ));
+
+    let mut joints = Figure::new(
+        "joints",
+        "Problem 6: joint trajectories (5 quintic segments A-D)",
+        "time, s",
+        "joint angle, rad",
+    );
+    for j in 0..4 {
+        joints = joints.with(Series::line(
+            format!("q{}", j + 1),
+            five.samples().iter().map(|s| (s.t, s.state.q[j])).collect(),
+        ));
+    }
+    let knot_times: Vec<_> = five
+        .knots()
+        .iter()
+        .enumerate()
+        .flat_map(|(k, st)| {
+            let t = k as f64 * cfg.segment_time;
+            (0..4).map(move |j| (t, st.q[j]))
+        })
+        .collect();
+    joints = joints.with(Series::line("knots", knot_times).with_mark(Mark::Points));
+
+    let deg = 180.0 / PI;
+    let condition = Figure::new(
+        "condition",
+        "Problem 8: condition number of the stylus Jacobian (mm units)",
+        "phi, deg",
+        "condition number",
+    )
+    .with(
+        Series::line(
+            "problem 3 configurations",
+            five.configurations()
+                .iter()
+                .map(|p| (p.phi * deg, p.condition))
+                .collect(),
+        )
+        .with_mark(Mark::Points),
+    )
+    .with(Series::line(
+        format!("{}-knot interpolated path", cfg.knots),
+        sorted_by_phi(
+            five.samples()
+                .iter()
+                .map(|s| (phi_of(cfg, &s.tip) * deg, s.condition)),
+        ),
+    ))
+    .with(
+        Series::line(
+            format!("{}-knot interpolated path", improved.config.knots),
+            sorted_by_phi(
+                improved
+                    .samples()
+                    .iter()
+                    .map(|s| (phi_of(cfg, &s.tip) * deg, s.condition)),
+            ),
+        )
+        .with_mark(Mark::ThinLine),
+    );
+
+    let mut statics = Figure::new(
+        "static_torques",
+        "Problem 9: joint torques holding 1 N at the tip (tau = J^T F)",
+        "phi, deg",
+        "torque, N mm",
+    );
+    for j in 0..4 {
+        statics = statics.with(Series::line(
+            format!("tau{}", j + 1),
+            five.configurations()
+                .iter()
+                .map(|p| (p.phi * deg, p.tau_payload[j] * MM))
+                .collect(),
+        ));
+    }
+
+    let mut dynamics = Figure::new(
+        "dynamic_torques",
+        "Problem 10: joint torques along the 5-knot trajectory, D q'' + C q' + g",
+        "time, s",
+        "torque, N m",
+    );
+    for j in 0..4 {
+        dynamics = dynamics.with(Series::line(
+            format!("tau{}", j + 1),
+            five.samples().iter().map(|s| (s.t, s.tau[j])).collect(),
+        ));
+    }
+    vec![tip, deviation, joints, condition, statics, dynamics]
+}
+
+fn sorted_by_phi(it: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {
+    let mut v: Vec<_> = it.collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    v
+}
+
+/// Plan, build and draw every circle figure into `dir`; returns the files written.
+pub fn write_circle_plots(model: &ArmModel, base: &PlanConfig, dir: &Path) -> Result<Vec<PathBuf>> {
+    let (five, improved) = plans(model, base)?;
+    let mut out = Vec::new();
+    for fig in circle_figures(&five, &improved) {
+        out.extend(save(&fig, dir)?);
+    }
+    Ok(out)
+}

@@ -1,0 +1,329 @@
+//! Running the circle (problems 6-10 on an arm): the planned trajectory sampled at the
+//! control rate, sent to the simulated arm (default) or a real one, measured back,
+//! recorded and summarised: commanded vs measured joint angles, tip tracking error, loop
+//! rate. Ctrl-C stops the arm safely and still closes the recording.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use arm_core::plan::{CirclePlan, PlanConfig, plan};
+use arm_core::{ArmModel, forward};
+use clap::Args;
+use serde::Serialize;
+
+use crate::record::{JointSample, Recorder, RunInfo, now_ns};
+use crate::tasks::target::{TargetArgs, open_target};
+
+/// Control rate of the executed trajectory, Hz.
+pub const CONTROL_RATE_HZ: usize = 100;
+/// Samples of the executed default plan: 8 s at [`CONTROL_RATE_HZ`], both ends included.
+pub const RUN_SAMPLES: usize = 8 * CONTROL_RATE_HZ + 1;
+
+/// A plan sampled at the control rate.
+pub type RunPlan = CirclePlan<37, RUN_SAMPLES>;
+
+/// Options of `arm-cli circle` for running, recording and plotting.
+#[derive(Args, Debug, Clone, Default)]
+pub struct RunArgs {
+    /// Plan and print only; do not run the trajectory on an arm.
+    #[arg(long)]
+    pub no_run: bool,
+    /// Run the simulation on its virtual clock as fast as the CPU allows (no progress bar).
+    #[arg(long)]
+    pub fast: bool,
+    /// Record the run as MCAP (ROS 2 profile) into this file.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// Write the figures of problems 7-10 (PNG and SVG) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Where to run: the simulated arm by default.
+    #[command(flatten)]
+    pub target: TargetArgs,
+}
+
+/// What happened on the arm.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// `simulated` or the port.
+    pub target: String,
+    /// Control cycles completed.
+    pub cycles: usize,
+    /// Cycles planned.
+    pub planned_cycles: usize,
+    /// `true` when Ctrl-C stopped the run.
+    pub interrupted: bool,
+    /// Trajectory time covered, s.
+    pub trajectory_time_s: f64,
+    /// Wall-clock time of the loop, s.
+    pub wall_time_s: f64,
+    /// Control cycles per second of trajectory time (the commanded rate), Hz.
+    pub loop_rate_hz: f64,
+    /// Bus cycles per wall-clock second (in `--fast`, how fast the simulation ran), Hz.
+    pub wall_rate_hz: f64,
+    /// Largest |commanded - measured| per joint, rad.
+    pub max_joint_error_rad: [f64; 4],
+    /// RMS of |commanded - measured| per joint, rad.
+    pub rms_joint_error_rad: [f64; 4],
+    /// Largest distance between the commanded and the measured tip, mm.
+    pub max_tip_error_mm: f64,
+    /// RMS distance between the commanded and the measured tip, mm.
+    pub rms_tip_error_mm: f64,
+    /// Largest distance of the measured tip from the exact circle, mm.
+    pub max_circle_error_mm: f64,
+    /// The recording, when one was written.
+    pub recording: Option<String>,
+}
+
+/// Set by Ctrl-C; the running loop polls it. The handler is installed once per process.
+#[must_use]
+pub fn interrupt_flag() -> Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = Arc::clone(&flag);
+        // Without a handler (e.g. another one is installed) Ctrl-C ends the process as usual.
+        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        flag
+    })
+    .clone()
+}
+
+/// Plan the circle at the control rate.
+pub fn run_plan(model: &ArmModel, base: &PlanConfig) -> Result<Box<RunPlan>> {
+    let total = base.segment_time * base.knots.saturating_sub(1) as f64;
+    let samples = (total * CONTROL_RATE_HZ as f64).round() as usize + 1;
+    if samples > RUN_SAMPLES {
+        bail!(
+            "the trajectory lasts {total} s; runs are limited to {} s at {CONTROL_RATE_HZ} Hz",
+            (RUN_SAMPLES - 1) / CONTROL_RATE_HZ
+        );
+    }
+    let cfg = PlanConfig { samples, ..*base };
+    Ok(Box::new(
+        plan::<37, RUN_SAMPLES>(model, &cfg).context("cannot plan the circle")?,
+    ))
+}
+
+/// Run the planned circle on the target; record when asked.
+pub fn execute(
+    model: &ArmModel,
+    base: &PlanConfig,
+    args: &RunArgs,
+    command_line: &str,
+) -> Result<RunSummary> {
+    let plan = run_plan(model, base)?;
+    let samples = plan.samples();
+    let first = samples
+        .first()
+        .context("the plan has no samples; check --points and the circle")?;
+    // Everything the trajectory visits is checked before anything moves.
+    for (k, s) in samples.iter().enumerate() {
+        model.check_limits(&s.state.q).with_context(|| {
+            format!(
+                "sample {k} at t = {:.2} s leaves the joint limits; nothing moved",
+                s.t
+            )
+        })?;
+    }
+    let mut target = open_target(model, &args.target, args.fast)?;
+    let stop = interrupt_flag();
+    let start_ns = now_ns();
+    let info = RunInfo {
+        task: "circle".to_owned(),
+        command_line: command_line.to_owned(),
+        calibration: target.calibration_text(),
+        target: target.name(),
+    };
+    let mut recorder = match &args.record {
+        Some(path) => Some(Recorder::create(path, model, &info, start_ns)?),
+        None => None,
+    };
+    let dt = 1.0 / CONTROL_RATE_HZ as f64;
+    target
+        .go_to(&first.state.q, 2.0)
+        .context("cannot bring the arm to the circle's first point")?;
+    let bar = if args.fast || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(samples.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} circle [{bar:40}] {pos}/{len} cycles {elapsed_precise} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let wall0 = Instant::now();
+    let mut sq_joint = [0.0f64; 4];
+    let mut max_joint = [0.0f64; 4];
+    let (mut sq_tip, mut max_tip, mut max_circle) = (0.0f64, 0.0f64, 0.0f64);
+    let mut cycles = 0usize;
+    let mut interrupted = false;
+    let mut failure = None;
+    for s in samples {
+        if stop.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
+        if !args.fast {
+            let due = wall0 + Duration::from_secs_f64(s.t);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        let measured = match target.cycle(&s.state.q, dt) {
+            Ok(m) => m,
+            Err(e) => {
+                failure = Some(e.context(format!("bus cycle at t = {:.2} s failed", s.t)));
+                break;
+            }
+        };
+        cycles += 1;
+        let err = s.state.q - measured.position;
+        for j in 0..4 {
+            sq_joint[j] += err[j] * err[j];
+            max_joint[j] = max_joint[j].max(err[j].abs());
+        }
+        let tip = forward(model, &measured.position)
+            .stylus(model)
+            .translation
+            .vector;
+        let d_tip = (tip - s.tip).norm() * 1000.0;
+        sq_tip += d_tip * d_tip;
+        max_tip = max_tip.max(d_tip);
+        max_circle = max_circle.max(arm_core::plan::circle_distance(&base.circle, &tip) * 1000.0);
+        if let Some(rec) = recorder.as_mut() {
+            let stamp = start_ns + (s.t * 1e9).round() as u64;
+            rec.record_cycle(
+                stamp,
+                &JointSample {
+                    position: s.state.q,
+                    velocity: s.state.qd,
+                    effort: s.tau,
+                },
+                &measured,
+            )?;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let wall = wall0.elapsed().as_secs_f64();
+    // Safe stop: hold where the arm is (on error, interrupt and normal end alike).
+    let stop_result = target.stop();
+    let recording = match recorder {
+        Some(rec) => {
+            let path = rec.path().display().to_string();
+            rec.finish()?;
+            Some(path)
+        }
+        None => None,
+    };
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    stop_result.context("cannot stop the arm safely; switch its power off")?;
+    let n = cycles.max(1) as f64;
+    let traj_time = samples.get(cycles.saturating_sub(1)).map_or(0.0, |s| s.t);
+    Ok(RunSummary {
+        target: target.name(),
+        cycles,
+        planned_cycles: samples.len(),
+        interrupted,
+        trajectory_time_s: traj_time,
+        wall_time_s: wall,
+        loop_rate_hz: if traj_time > 0.0 {
+            (cycles.saturating_sub(1)) as f64 / traj_time
+        } else {
+            0.0
+        },
+        wall_rate_hz: if wall > 0.0 {
+            cycles as f64 / wall
+        } else {
+            0.0
+        },
+        max_joint_error_rad: max_joint,
+        rms_joint_error_rad: sq_joint.map(|s| (s / n).sqrt()),
+        max_tip_error_mm: max_tip,
+        rms_tip_error_mm: (sq_tip / n).sqrt(),
+        max_circle_error_mm: max_circle,
+        recording,
+    })
+}
+
+/// Print a run summary.
+pub fn print_summary(s: &RunSummary) {
+    println!();
+    println!(
+        "Run on the {} arm: {}/{} cycles, {:.2} s of trajectory in {:.3} s wall{}",
+        s.target,
+        s.cycles,
+        s.planned_cycles,
+        s.trajectory_time_s,
+        s.wall_time_s,
+        if s.interrupted {
+            " (STOPPED by Ctrl-C, arm holding)"
+        } else {
+            ""
+        }
+    );
+    println!(
+        "  loop rate {:.1} Hz (trajectory time), {:.0} cycles/s wall",
+        s.loop_rate_hz, s.wall_rate_hz
+    );
+    println!(
+        "  commanded - measured, max (rad): {:.4} {:.4} {:.4} {:.4}",
+        s.max_joint_error_rad[0],
+        s.max_joint_error_rad[1],
+        s.max_joint_error_rad[2],
+        s.max_joint_error_rad[3]
+    );
+    println!(
+        "  commanded - measured, rms (rad): {:.4} {:.4} {:.4} {:.4}",
+        s.rms_joint_error_rad[0],
+        s.rms_joint_error_rad[1],
+        s.rms_joint_error_rad[2],
+        s.rms_joint_error_rad[3]
+    );
+    println!(
+        "  tip tracking error: max {:.2} mm, rms {:.2} mm; measured tip off the circle by up to {:.2} mm",
+        s.max_tip_error_mm, s.rms_tip_error_mm, s.max_circle_error_mm
+    );
+    if let Some(r) = &s.recording {
+        println!("  recording: {r}");
+    }
+}
+
+/// What `arm-cli circle` does after printing the plan: plots, then the run (unless
+/// `--no-run`), then its summary.
+pub fn after_plan(
+    model: &ArmModel,
+    circle: &arm_core::Circle,
+    pitch: f64,
+    args: &RunArgs,
+) -> Result<()> {
+    let base = PlanConfig {
+        circle: *circle,
+        pitch,
+        ..PlanConfig::default()
+    };
+    if let Some(dir) = &args.plots {
+        let files = crate::tasks::figures::write_circle_plots(model, &base, dir)?;
+        println!("\nwrote {} figures into {}", files.len(), dir.display());
+    }
+    if args.no_run {
+        return Ok(());
+    }
+    let command_line = std::env::args().collect::<Vec<_>>().join(" ");
+    let summary = execute(model, &base, args, &command_line)?;
+    print_summary(&summary);
+    if summary.interrupted {
+        bail!("stopped by Ctrl-C; the arm holds its position and the recording is complete");
+    }
+    Ok(())
+}
