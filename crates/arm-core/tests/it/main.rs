@@ -4,4 +4,6 @@ mod alloc_free;
 mod common;
 mod dynamics;
 mod kinematics;
+mod plan;
+mod trajectory;
 mod vectors;

@@ -1,0 +1,334 @@
+//! The whole circle plan: problem 7's deviations for every interpolant, problem 8's
+//! conditioning, problems 9/10's torques, capacities, bad input, no allocation.
+
+use arm_core::dynamics::{AX12A_STALL_TORQUE, inverse_dynamics};
+use arm_core::ik::Branch;
+use arm_core::jacobian::jacobian_stylus;
+use arm_core::plan::{CirclePlan, DefaultPlan, Interpolant, PlanConfig, plan};
+use arm_core::trajectory::{QuinticTrajectory, State, TipKnot, joint_knots};
+use arm_core::{ArmModel, Error, Joints, forward};
+use nalgebra::Vector3;
+
+use crate::alloc_free::count_allocs;
+
+/// The assignment's circle, from its text: centre (150, 0, 120) mm, radius 32 mm, x = 150.
+const CENTRE: [f64; 3] = [0.150, 0.0, 0.120];
+const RADIUS: f64 = 0.032;
+
+/// Distance of a point from the assignment's circle, m (the test's own formula).
+fn off_circle(p: &Vector3<f64>) -> f64 {
+    let dx = p.x - CENTRE[0];
+    let r = ((p.y - CENTRE[1]).powi(2) + (p.z - CENTRE[2]).powi(2)).sqrt();
+    (dx * dx + (r - RADIUS).powi(2)).sqrt()
+}
+
+fn with(interpolant: Interpolant, knots: usize) -> PlanConfig {
+    PlanConfig {
+        interpolant,
+        knots,
+        segment_time: 8.0 / (knots - 1) as f64,
+        ..PlanConfig::default()
+    }
+}
+
+/// (max, rms) of the tip's distance from the circle over the samples, recomputed by the
+/// test from the sampled joint angles.
+fn measured_deviation<const K: usize, const S: usize>(p: &CirclePlan<K, S>) -> (f64, f64) {
+    let m = ArmModel::dtu();
+    let d: Vec<f64> = p
+        .samples()
+        .iter()
+        .map(|s| off_circle(&forward(&m, &s.state.q).tip().translation.vector))
+        .collect();
+    let max = d.iter().cloned().fold(0.0, f64::max);
+    let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+    (max, rms)
+}
+
+#[test]
+fn default_plan_is_problems_6_and_7_as_posed() {
+    let m = ArmModel::dtu();
+    let p: DefaultPlan = plan(&m, &PlanConfig::default()).unwrap();
+    assert_eq!(p.configurations().len(), 37);
+    assert_eq!(p.knots().len(), 5);
+    assert_eq!(p.samples().len(), 100);
+    // the segments are problem 6's, built here from the assignment's knots
+    let c = Vector3::new(CENTRE[0], CENTRE[1], CENTRE[2]);
+    let v = 0.027;
+    let pts = [
+        (RADIUS, 0.0),
+        (0.0, RADIUS),
+        (-RADIUS, 0.0),
+        (0.0, -RADIUS),
+        (RADIUS, 0.0),
+    ];
+    let vel = [
+        Vector3::zeros(),
+        Vector3::new(0.0, -v, 0.0),
+        Vector3::new(0.0, 0.0, -v),
+        Vector3::new(0.0, v, 0.0),
+        Vector3::zeros(),
+    ];
+    let knots: Vec<TipKnot> = pts
+        .iter()
+        .zip(vel)
+        .map(|(&(y, z), velocity)| TipKnot {
+            target: arm_core::ik::TipTarget::new(c.x, c.y + y, c.z + z, 0.0),
+            velocity,
+            pitch_rate: 0.0,
+        })
+        .collect();
+    let mut js = [State::rest(Joints::zeros()); 5];
+    joint_knots(&m, &knots, Branch::FRONT_UP, &mut js).unwrap();
+    let traj = QuinticTrajectory::<4>::through(&js, 2.0).unwrap();
+    let segs = p.segments().expect("quintic segments");
+    assert_eq!(segs.len(), 4);
+    for (a, b) in segs.iter().zip(traj.segments()) {
+        for j in 0..4 {
+            let (ca, cb) = (a.coefficients(j), b.coefficients(j));
+            assert!(ca.iter().zip(cb).all(|(x, y)| (x - y).abs() < 1e-12));
+        }
+    }
+    // 100 samples over 0..8 s, both ends included
+    let s = p.samples();
+    assert_eq!(s[0].t, 0.0);
+    assert!((s[99].t - 8.0).abs() < 1e-12);
+    assert!((s[1].t - 8.0 / 99.0).abs() < 1e-12);
+    // problem 7: the issue quotes "about 2.9 mm" for this trajectory
+    let (max, rms) = measured_deviation(&p);
+    assert!((p.deviation.max - max).abs() < 1e-12 && (p.deviation.rms - rms).abs() < 1e-12);
+    assert!(
+        (2.7e-3..3.1e-3).contains(&max),
+        "max deviation {} mm",
+        max * 1e3
+    );
+    assert!(rms < max && rms > 0.3 * max);
+    let worst = &s[p.deviation.worst_sample];
+    assert!((worst.deviation - max).abs() < 1e-15);
+}
+
+#[test]
+fn improved_interpolants_reach_a_hundredth_of_a_millimetre_with_21_knots() {
+    let m = ArmModel::dtu();
+    let dev = |i, k| {
+        let p: DefaultPlan = plan(&m, &with(i, k)).unwrap();
+        let (max, _) = measured_deviation(&p);
+        assert!((p.deviation.max - max).abs() < 1e-12);
+        max
+    };
+    // more knots with the zero-acceleration quintic: better, but not enough
+    let q5 = dev(Interpolant::Quintic, 5);
+    let q9 = dev(Interpolant::Quintic, 9);
+    let q21 = dev(Interpolant::Quintic, 21);
+    let q37 = dev(Interpolant::Quintic, 37);
+    assert!(q5 > q9 && q9 > q21 && q21 > q37, "{q5} {q9} {q21} {q37}");
+    assert!(
+        (0.05e-3..0.2e-3).contains(&q21),
+        "issue: about 0.1 mm, got {} mm",
+        q21 * 1e3
+    );
+    // C2 splines through 21 points: within 0.01 mm (the issue quotes ~0.0013 mm)
+    let js = dev(Interpolant::JointSpline, 21);
+    let ts = dev(Interpolant::TaskSpline, 21);
+    assert!(js <= 1e-5, "joint spline {} mm", js * 1e3);
+    assert!(ts <= 1e-5, "task spline {} mm", ts * 1e3);
+    assert!(js > 1e-8 && ts > 1e-8, "a spline is not the circle itself");
+    // spline error falls with the fourth power of the spacing: 9 -> 21 knots, ~ (20/8)^4
+    let js9 = dev(Interpolant::JointSpline, 9);
+    assert!(js9 / js > 20.0, "{js9} / {js}");
+    // IK on the exact circle at every sample: rounding only
+    assert!(dev(Interpolant::ExactCircle, 5) < 1e-12);
+}
+
+#[test]
+fn task_space_samples_are_consistent_in_time() {
+    // joint rates and accelerations of the IK-per-sample paths match the differences of
+    // their own samples
+    let m = ArmModel::dtu();
+    for interp in [
+        Interpolant::TaskSpline,
+        Interpolant::ExactCircle,
+        Interpolant::JointSpline,
+    ] {
+        let cfg = PlanConfig {
+            samples: 401,
+            ..with(interp, 9)
+        };
+        let p: Box<CirclePlan<37, 401>> = Box::new(plan(&m, &cfg).unwrap());
+        let s = p.samples();
+        let h = s[1].t - s[0].t;
+        // five-point differences in the middle of each segment (the knots, 50 samples
+        // apart, are where the third derivative jumps)
+        let d5 = |f: &dyn Fn(usize) -> Joints, i: usize| {
+            (f(i + 1) - f(i - 1)) * (8.0 / (12.0 * h)) - (f(i + 2) - f(i - 2)) / (12.0 * h)
+        };
+        for i in (10..400).step_by(50).chain((25..400).step_by(50)) {
+            let dq = d5(&|k| s[k].state.q, i);
+            let ddq = d5(&|k| s[k].state.qd, i);
+            let (e1, e2) = (
+                (dq - s[i].state.qd).abs().max(),
+                (ddq - s[i].state.qdd).abs().max(),
+            );
+            assert!(e1 < 1e-5, "{interp:?} qd at sample {i}: error {e1:e}");
+            assert!(e2 < 1e-4, "{interp:?} qdd at sample {i}: error {e2:e}");
+        }
+        // starts and ends at rest
+        assert!(s[0].state.qd.abs().max() < 1e-12 && s[400].state.qd.abs().max() < 1e-12);
+    }
+}
+
+#[test]
+fn conditioning_along_the_circle_has_no_singularity() {
+    let m = ArmModel::dtu();
+    let p: DefaultPlan = plan(&m, &PlanConfig::default()).unwrap();
+    let cc = p.circle_conditioning;
+    assert!(!cc.singular());
+    assert!(
+        cc.min_condition > 1.0 && cc.max_condition < 1e3 && cc.min_condition <= cc.max_condition
+    );
+    assert!(cc.min_sigma > 0.1);
+    // recompute one: SVD of the stylus Jacobian, linear rows in mm
+    let c0 = &p.configurations()[0];
+    let mut j = jacobian_stylus(&m, &forward(&m, &c0.q));
+    for r in 0..3 {
+        for c in 0..4 {
+            j[(r, c)] *= 1000.0;
+        }
+    }
+    let sv = j.singular_values();
+    assert!((c0.condition - sv.max() / sv.min()).abs() < 1e-9 * c0.condition);
+    // a threshold below the range flags every point
+    let strict = PlanConfig {
+        singular_threshold: cc.min_condition * 0.999,
+        ..PlanConfig::default()
+    };
+    let ps: DefaultPlan = plan(&m, &strict).unwrap();
+    assert_eq!(ps.circle_conditioning.near_singular, 37);
+    assert_eq!(ps.path_conditioning.near_singular, 100);
+}
+
+#[test]
+fn torques_along_the_trajectory() {
+    let m = ArmModel::dtu();
+    let p: DefaultPlan = plan(&m, &PlanConfig::default()).unwrap();
+    for s in p.samples() {
+        // RNEA in the plan against the Lagrangian form here
+        let kin = forward(&m, &s.state.q);
+        let lag = inverse_dynamics(&m, &kin, &s.state.qd, &s.state.qdd);
+        assert!((lag - s.tau).abs().max() < 1e-12 * lag.abs().max().max(1e-3));
+    }
+    let t = p.torques;
+    // slow motion: the dynamic torques are the gravity torques plus a little
+    for j in [1, 2] {
+        assert!(
+            (0.08..0.125).contains(&t.gravity[j]),
+            "gravity peak joint {}: {}",
+            j + 1,
+            t.gravity[j]
+        );
+        assert!(t.dynamic[j] >= t.gravity[j] * 0.99 && t.dynamic[j] < t.gravity[j] * 1.05);
+    }
+    // problem 9: a 1 N weight needs about 153 N mm at joint 2 at phi = 0
+    assert!(
+        (0.150..0.160).contains(&t.payload[1]),
+        "payload peak joint 2: {}",
+        t.payload[1]
+    );
+    let worst = t.total.max();
+    assert!((t.stall_ratio - AX12A_STALL_TORQUE / worst).abs() < 1e-12);
+    assert!((t.stall_margin - (AX12A_STALL_TORQUE - worst)).abs() < 1e-12);
+    assert!(t.stall_ratio > 1.0, "the AX-12A must carry this load");
+    assert_eq!(t.worst_joint, 2);
+    // a heavier payload shrinks the margin
+    let heavy: DefaultPlan = plan(
+        &m,
+        &PlanConfig {
+            payload: 5.0,
+            ..PlanConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(heavy.torques.stall_ratio < t.stall_ratio);
+}
+
+#[test]
+fn capacities_and_bad_settings_are_clear_errors() {
+    let m = ArmModel::dtu();
+    let d = PlanConfig::default();
+    assert_eq!(
+        plan::<37, 50>(&m, &d).unwrap_err(),
+        Error::Capacity {
+            needed: 100,
+            capacity: 50
+        }
+    );
+    assert_eq!(
+        plan::<30, 100>(&m, &d).unwrap_err(),
+        Error::Capacity {
+            needed: 37,
+            capacity: 30
+        }
+    );
+    let many = PlanConfig { knots: 41, ..d };
+    assert_eq!(
+        plan::<37, 100>(&m, &many).unwrap_err(),
+        Error::Capacity {
+            needed: 41,
+            capacity: 37
+        }
+    );
+    for bad in [
+        PlanConfig { knots: 1, ..d },
+        PlanConfig { samples: 1, ..d },
+        PlanConfig {
+            segment_time: 0.0,
+            ..d
+        },
+        PlanConfig {
+            knot_speed: -1.0,
+            ..d
+        },
+        PlanConfig { payload: -1.0, ..d },
+        PlanConfig {
+            singular_threshold: 0.5,
+            ..d
+        },
+    ] {
+        assert!(
+            matches!(plan::<37, 100>(&m, &bad), Err(Error::InvalidInput { .. })),
+            "{bad:?}"
+        );
+    }
+    let nan = PlanConfig {
+        pitch: f64::NAN,
+        ..d
+    };
+    assert!(matches!(
+        plan::<37, 100>(&m, &nan),
+        Err(Error::NonFinite { .. })
+    ));
+    // a circle out of reach names its first point
+    let mut far = d;
+    far.circle.centre = Vector3::new(0.30, 0.0, 0.12);
+    assert!(matches!(
+        plan::<37, 100>(&m, &far),
+        Err(Error::AtPoint { index: 0, .. })
+    ));
+}
+
+#[test]
+fn the_whole_plan_does_not_allocate() {
+    let m = ArmModel::dtu();
+    for cfg in [
+        PlanConfig::default(),
+        with(Interpolant::JointSpline, 21),
+        with(Interpolant::TaskSpline, 21),
+        with(Interpolant::ExactCircle, 21),
+    ] {
+        let n = count_allocs(|| {
+            let p: DefaultPlan = plan(&m, &cfg).unwrap();
+            std::hint::black_box(p.deviation);
+        });
+        assert_eq!(n, 0, "{:?}", cfg.interpolant);
+    }
+}
