@@ -82,11 +82,33 @@ impl Kinematics {
 #[must_use]
 pub fn forward(model: &ArmModel, q: &Joints) -> Kinematics {
     let mut frames = [Pose::identity(); 5];
-    frames[1] = dh_transform(&model.dh[0], q[0]);
-    for i in 1..4 {
-        frames[i + 1] = frames[i] * dh_transform(&model.dh[i], q[i]);
+    for i in 0..4 {
+        frames[i + 1] = compose_dh(&frames[i], &model.dh[i], q[i]);
     }
     Kinematics { q: *q, frames }
+}
+
+/// `parent * dh_transform(row, q)`, column by column: rotating about the parent's z axis
+/// mixes only its first two columns, and the twist only the last two, which is about half
+/// the work of a general product (and exact for a zero twist).
+#[inline]
+fn compose_dh(parent: &Pose, row: &DhRow, q: f64) -> Pose {
+    let (st, ct) = sin_cos(q + row.theta_offset);
+    let r = parent.rotation.matrix();
+    let (x, y, z) = (r.column(0), r.column(1), r.column(2));
+    let xn = x * ct + y * st;
+    let yr = y * ct - x * st;
+    let (yn, zn) = if row.alpha == 0.0 {
+        (yr, z.into_owned())
+    } else {
+        let (sa, ca) = sin_cos_exact(row.alpha);
+        (yr * ca + z * sa, z * ca - yr * sa)
+    };
+    let t = parent.translation.vector + xn * row.a + z * row.d;
+    Pose::from_parts(
+        Translation3::from(t),
+        Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[xn, yn, zn])),
+    )
 }
 
 /// The stylus pose T40 of problem 1 (with the model's tool transform applied).
