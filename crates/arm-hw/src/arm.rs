@@ -1,0 +1,883 @@
+//! The arm driver: joints in rad, servos through a per-arm calibration, limits checked
+//! before anything moves, synchronous goal writes, state reads, and a fixed-rate
+//! trajectory follower with timing statistics and safety stops.
+//!
+//! ```
+//! use arm_hw::{arm::{Arm, FollowOptions}, protocol::Protocol};
+//! let mut arm = Arm::simulated(Protocol::V2).unwrap();
+//! arm.torque_on().unwrap();
+//! let q0 = arm.positions().unwrap();
+//! let report = arm
+//!     .follow(|t| q0 + arm_core::Joints::new(0.2 * t, 0.0, 0.0, 0.0), &FollowOptions::new(100.0, 1.0), |_| {})
+//!     .unwrap();
+//! assert_eq!(report.cycles, 101);
+//! ```
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use arm_core::{ArmModel, Joints};
+use serde::{Deserialize, Serialize};
+
+use crate::bus::{Bus, GroupRead};
+use crate::error::{Error, describe_servo_error};
+use crate::protocol::Protocol;
+use crate::sim::SimTransport;
+use crate::tables::{Model, xl430};
+use crate::transport::{SerialTransport, Transport};
+
+/// Everything the arm driver can fail with.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ArmError {
+    /// A bus transaction failed.
+    #[error(transparent)]
+    Bus(#[from] Error),
+    /// A servo of the calibration does not answer.
+    #[error("joint {joint}: servo ID {id} does not answer ({source}); check its cable, power, ID and the baud rate (try `arm-cli scan`)")]
+    MissingServo {
+        /// Joint, 1-based.
+        joint: usize,
+        /// Its servo ID.
+        id: u8,
+        /// The bus error.
+        source: Error,
+    },
+    /// A servo is not the model the calibration names.
+    #[error("joint {joint}: servo ID {id} has model number {found}, the calibration expects {expected} ({}); fix the calibration file or the wiring", expected.model_number())]
+    WrongModel {
+        /// Joint, 1-based.
+        joint: usize,
+        /// Its servo ID.
+        id: u8,
+        /// The model the calibration names.
+        expected: Model,
+        /// The model number the servo reports.
+        found: u16,
+    },
+    /// A servo reports a hardware error (overload, overheating, voltage).
+    #[error("joint {joint}: servo ID {id} reports {description}; remove the load or let it cool, then clear it (X-series: reboot; AX-12A: torque on again)")]
+    ServoAlarm {
+        /// Joint, 1-based.
+        joint: usize,
+        /// Its servo ID.
+        id: u8,
+        /// Raw bits (1.0: status error bits; 2.0: Hardware Error Status).
+        bits: u8,
+        /// In words.
+        description: String,
+    },
+    /// A command or trajectory point outside the joint limits; nothing was sent.
+    #[error("joint {joint} would go to {value:.4} rad, outside its limits [{min:.4}, {max:.4}] rad{}; nothing was sent", at_time.map(|t| format!(" at t = {t:.3} s")).unwrap_or_default())]
+    JointLimit {
+        /// Joint, 1-based.
+        joint: usize,
+        /// The offending value, rad.
+        value: f64,
+        /// Lower limit, rad.
+        min: f64,
+        /// Upper limit, rad.
+        max: f64,
+        /// Time in the trajectory, s.
+        at_time: Option<f64>,
+    },
+    /// A trajectory faster than a joint's speed limit; nothing was sent.
+    #[error("joint {joint} would move at {speed:.3} rad/s at t = {at_time:.3} s, above its limit {max:.3} rad/s; slow the trajectory down; nothing was sent")]
+    SpeedLimit {
+        /// Joint, 1-based.
+        joint: usize,
+        /// The speed, rad/s.
+        speed: f64,
+        /// The limit, rad/s.
+        max: f64,
+        /// Time in the trajectory, s.
+        at_time: f64,
+    },
+    /// The trajectory starts too far from where the arm is.
+    #[error("joint {joint} is {distance:.3} rad from the trajectory's start; move there first (Arm::move_to)")]
+    StartTooFar {
+        /// Joint, 1-based.
+        joint: usize,
+        /// The distance, rad.
+        distance: f64,
+    },
+    /// A value is NaN or infinite.
+    #[error("{what} is not finite; pass finite numbers")]
+    NotFinite {
+        /// Which value.
+        what: String,
+    },
+    /// The calibration is inconsistent.
+    #[error("invalid calibration: {reason}")]
+    Calibration {
+        /// What is wrong and how to fix it.
+        reason: String,
+    },
+    /// A calibration file could not be read or written.
+    #[error("calibration file {path}: {reason}")]
+    File {
+        /// The file.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// A follower option is invalid.
+    #[error("invalid follower option: {reason}")]
+    Options {
+        /// What is wrong.
+        reason: &'static str,
+    },
+}
+
+/// One joint's calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointCalibration {
+    /// Servo ID.
+    pub id: u8,
+    /// Servo model.
+    pub model: Model,
+    /// Servo reading at `q_centre`, ticks.
+    pub centre_ticks: f64,
+    /// Joint angle at `centre_ticks`, rad.
+    pub q_centre: f64,
+    /// +1 if the joint angle grows with the servo's ticks, -1 if it shrinks.
+    pub direction: i8,
+    /// Lower joint limit, rad.
+    pub min: f64,
+    /// Upper joint limit, rad.
+    pub max: f64,
+    /// Speed limit, rad/s.
+    pub max_speed: f64,
+}
+
+/// A per-arm calibration: how to reach it and how its servos map to joints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Calibration {
+    /// Serial port (e.g. `/dev/ttyUSB0`), if fixed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub port: Option<String>,
+    /// Protocol 1 or 2.
+    pub protocol: Protocol,
+    /// Baud rate, bit/s.
+    pub baud: u32,
+    /// Joints 1-4, base to wrist.
+    pub joints: [JointCalibration; 4],
+}
+
+/// Default speed limit of every joint, rad/s.
+pub const DEFAULT_MAX_SPEED: f64 = 3.0;
+
+impl Calibration {
+    /// The course arm's default: IDs 1-4 at 1 Mbps, every servo at its centre in the pose
+    /// q = (0, pi/2, 0, 0), every direction +1, the model's joint limits. AX-12A on
+    /// Protocol 1.0, XL430-W250 on 2.0.
+    #[must_use]
+    pub fn course(protocol: Protocol) -> Self {
+        let model = match protocol {
+            Protocol::V1 => Model::Ax12a,
+            Protocol::V2 => Model::Xl430W250,
+        };
+        let limits = ArmModel::dtu().limits;
+        let q_centre = [0.0, core::f64::consts::FRAC_PI_2, 0.0, 0.0];
+        let joints = core::array::from_fn(|j| JointCalibration {
+            id: j as u8 + 1,
+            model,
+            centre_ticks: f64::from(model.centre_ticks()),
+            q_centre: q_centre[j],
+            direction: 1,
+            min: limits[j].min,
+            max: limits[j].max,
+            max_speed: DEFAULT_MAX_SPEED,
+        });
+        Calibration { port: None, protocol, baud: 1_000_000, joints }
+    }
+
+    /// Parse TOML.
+    ///
+    /// # Errors
+    /// [`ArmError::Calibration`] with the parser's message, or a failed validation.
+    pub fn from_toml(text: &str) -> Result<Self, ArmError> {
+        let c: Calibration = toml::from_str(text).map_err(|e| ArmError::Calibration { reason: e.to_string() })?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// As TOML.
+    ///
+    /// # Errors
+    /// [`ArmError::Calibration`] if it cannot be serialized.
+    pub fn to_toml(&self) -> Result<String, ArmError> {
+        toml::to_string_pretty(self).map_err(|e| ArmError::Calibration { reason: e.to_string() })
+    }
+
+    /// Read and validate a calibration file.
+    ///
+    /// # Errors
+    /// [`ArmError::File`], [`ArmError::Calibration`].
+    pub fn load(path: &Path) -> Result<Self, ArmError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ArmError::File { path: path.display().to_string(), reason: e.to_string() })?;
+        Self::from_toml(&text).map_err(|e| ArmError::File { path: path.display().to_string(), reason: e.to_string() })
+    }
+
+    /// Write the calibration file.
+    ///
+    /// # Errors
+    /// [`ArmError::File`].
+    pub fn save(&self, path: &Path) -> Result<(), ArmError> {
+        let text = self.to_toml()?;
+        std::fs::write(path, text).map_err(|e| ArmError::File { path: path.display().to_string(), reason: e.to_string() })
+    }
+
+    /// Check that the calibration makes sense.
+    ///
+    /// # Errors
+    /// [`ArmError::Calibration`] saying what to fix.
+    pub fn validate(&self) -> Result<(), ArmError> {
+        let bad = |reason: String| Err(ArmError::Calibration { reason });
+        for (j, c) in self.joints.iter().enumerate() {
+            let n = j + 1;
+            if c.model.protocol() != self.protocol {
+                return bad(format!("joint {n}: the {} speaks {}, the calibration says {}", c.model, c.model.protocol(), self.protocol));
+            }
+            if c.id > 252 {
+                return bad(format!("joint {n}: servo ID {} is not 0..=252", c.id));
+            }
+            if self.joints[..j].iter().any(|o| o.id == c.id) {
+                return bad(format!("joint {n}: servo ID {} is used twice", c.id));
+            }
+            if c.direction != 1 && c.direction != -1 {
+                return bad(format!("joint {n}: direction must be 1 or -1, not {}", c.direction));
+            }
+            let finite = [c.centre_ticks, c.q_centre, c.min, c.max, c.max_speed].iter().all(|v| v.is_finite());
+            if !finite || c.min >= c.max || c.max_speed <= 0.0 {
+                return bad(format!("joint {n}: need finite values, min < max and max_speed > 0"));
+            }
+            let (lo, hi) = c.model.position_range_ticks();
+            for q in [c.min, c.max] {
+                let t = self.ticks(j, q);
+                if t < f64::from(lo) || t > f64::from(hi) {
+                    return bad(format!(
+                        "joint {n}: the limit {q:.3} rad is servo position {t:.0}, outside the servo's range {lo}..={hi}; narrow the limits or recalibrate the centre"
+                    ));
+                }
+            }
+        }
+        if self.baud == 0 {
+            return bad("baud must be > 0".to_owned());
+        }
+        Ok(())
+    }
+
+    /// Servo ticks (continuous) of joint `j` (0-based) at angle `q` rad.
+    #[must_use]
+    pub fn ticks(&self, j: usize, q: f64) -> f64 {
+        let c = &self.joints[j];
+        c.centre_ticks + f64::from(c.direction) * (q - c.q_centre) / c.model.rad_per_tick()
+    }
+
+    /// Joint `j`'s angle (rad) at servo position `ticks`.
+    #[must_use]
+    pub fn angle(&self, j: usize, ticks: f64) -> f64 {
+        let c = &self.joints[j];
+        c.q_centre + f64::from(c.direction) * (ticks - c.centre_ticks) * c.model.rad_per_tick()
+    }
+
+    /// Check `q` against the limits.
+    ///
+    /// # Errors
+    /// [`ArmError::NotFinite`], [`ArmError::JointLimit`].
+    pub fn check(&self, q: &Joints, at_time: Option<f64>) -> Result<(), ArmError> {
+        for j in 0..4 {
+            let c = &self.joints[j];
+            if !q[j].is_finite() {
+                return Err(ArmError::NotFinite { what: format!("joint {} command", j + 1) });
+            }
+            if q[j] < c.min || q[j] > c.max {
+                return Err(ArmError::JointLimit { joint: j + 1, value: q[j], min: c.min, max: c.max, at_time });
+            }
+        }
+        Ok(())
+    }
+
+    /// The servo IDs, base to wrist.
+    #[must_use]
+    pub fn ids(&self) -> [u8; 4] {
+        self.joints.map(|c| c.id)
+    }
+}
+
+/// What to do when something goes wrong (or on a stop request) during a motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OnError {
+    /// Turn the torque off (the arm goes limp).
+    #[default]
+    TorqueOff,
+    /// Hold the present position with torque on.
+    Hold,
+}
+
+/// The arm's measured state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmState {
+    /// Joint angles, rad.
+    pub q: Joints,
+    /// Joint speeds, rad/s.
+    pub qd: Joints,
+    /// Joint loads as signed fractions of stall torque (in the joint's sense).
+    pub load: Joints,
+    /// Servo temperatures, deg C.
+    pub temperature_c: [f64; 4],
+    /// Supply voltage at each servo, V.
+    pub voltage_v: [f64; 4],
+}
+
+/// Options of [`Arm::follow`].
+#[derive(Debug, Clone)]
+pub struct FollowOptions {
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Duration, s (the trajectory is sampled at 0, 1/rate, .. duration).
+    pub duration_s: f64,
+    /// What to do on an error or a stop request.
+    pub on_error: OnError,
+    /// Set it (e.g. from a Ctrl-C handler) to stop at the next cycle.
+    pub stop: Option<Arc<AtomicBool>>,
+    /// Cycles in a row whose reads may fail (after the bus's retries) before giving up.
+    pub max_failed_cycles: u32,
+    /// Largest distance allowed between the arm and the trajectory's start, rad.
+    pub max_start_distance: f64,
+}
+
+impl FollowOptions {
+    /// `rate_hz` for `duration_s`, torque off on error, at most 3 failed cycles in a row.
+    #[must_use]
+    pub fn new(rate_hz: f64, duration_s: f64) -> Self {
+        FollowOptions {
+            rate_hz,
+            duration_s,
+            on_error: OnError::TorqueOff,
+            stop: None,
+            max_failed_cycles: 3,
+            max_start_distance: 0.1,
+        }
+    }
+}
+
+/// What the follower reports for each cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleInfo {
+    /// Cycle number from 0.
+    pub index: usize,
+    /// Planned time in the trajectory, s.
+    pub t: f64,
+    /// The goal sent, rad.
+    pub goal: Joints,
+    /// The measured position after the goal was sent, rad (None if the read failed).
+    pub measured: Option<Joints>,
+    /// How late the cycle started, s.
+    pub late_s: f64,
+    /// How long the cycle's bus work took, s.
+    pub busy_s: f64,
+}
+
+/// Minimum, mean and maximum of a series.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Summary {
+    /// Smallest.
+    pub min: f64,
+    /// Mean.
+    pub mean: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// Why a motion ended before its end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The stop flag was set.
+    Requested,
+}
+
+/// The follower's results.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FollowReport {
+    /// Cycles run.
+    pub cycles: usize,
+    /// Cycles planned.
+    pub planned_cycles: usize,
+    /// Cycles whose read failed after the retries.
+    pub failed_cycles: usize,
+    /// Cycles whose bus work took longer than the period.
+    pub overruns: usize,
+    /// Largest |goal - measured| per joint, rad.
+    pub max_following_error: Joints,
+    /// RMS of goal - measured per joint, rad.
+    pub rms_following_error: Joints,
+    /// Bus time per cycle, s.
+    pub busy_s: Summary,
+    /// Start lateness per cycle, s.
+    pub late_s: Summary,
+    /// Time from the first to the last cycle, s (on the transport's clock).
+    pub elapsed_s: f64,
+    /// Set if the motion was stopped early.
+    pub stopped: Option<StopReason>,
+}
+
+/// The follower's failure: the error and what had been done until then. The arm was
+/// stopped as [`FollowOptions::on_error`] says.
+#[derive(Debug, thiserror::Error)]
+#[error("{error} (after {} of {} cycles)", report.cycles, report.planned_cycles)]
+pub struct FollowError {
+    /// What went wrong.
+    #[source]
+    pub error: ArmError,
+    /// The report up to the failure.
+    pub report: FollowReport,
+}
+
+/// The arm: four servos on one bus, with a calibration.
+#[derive(Debug)]
+pub struct Arm<T: Transport> {
+    bus: Bus<T>,
+    cal: Calibration,
+    ids: [u8; 4],
+    last_goal: Option<Joints>,
+}
+
+impl Arm<SimTransport> {
+    /// The simulated course arm in-process (AX-12A on 1.0 or XL430-W250 on 2.0), on a
+    /// virtual clock, with the default calibration.
+    ///
+    /// # Errors
+    /// As [`Arm::new`] (not expected for the built-in arm).
+    pub fn simulated(protocol: Protocol) -> Result<Self, ArmError> {
+        Arm::new(Bus::new(SimTransport::course_arm(protocol), protocol), Calibration::course(protocol))
+    }
+
+    /// The simulator behind the arm.
+    pub fn sim(&mut self) -> &mut crate::sim::ServoBus {
+        self.bus.transport_mut().sim()
+    }
+}
+
+impl Arm<SerialTransport> {
+    /// Open the arm on `port` (or the calibration's port).
+    ///
+    /// # Errors
+    /// [`ArmError::Calibration`] if there is no port; transport errors; as [`Arm::new`].
+    pub fn open(cal: &Calibration, port: Option<&str>) -> Result<Self, ArmError> {
+        let path = port.or(cal.port.as_deref()).ok_or_else(|| ArmError::Calibration {
+            reason: "no serial port: pass --port DEV or set `port` in the calibration file".to_owned(),
+        })?;
+        let t = SerialTransport::open(path, cal.baud).map_err(Error::from)?;
+        Arm::new(Bus::new(t, cal.protocol), cal.clone())
+    }
+}
+
+fn joint_of(ids: &[u8; 4], id: u8) -> usize {
+    ids.iter().position(|&i| i == id).map_or(0, |j| j + 1)
+}
+
+impl<T: Transport> Arm<T> {
+    /// Check the servos (each answers, each is the calibration's model, none reports a
+    /// hardware error) and make the arm.
+    ///
+    /// # Errors
+    /// [`ArmError::Calibration`], [`ArmError::MissingServo`], [`ArmError::WrongModel`],
+    /// [`ArmError::ServoAlarm`].
+    pub fn new(mut bus: Bus<T>, cal: Calibration) -> Result<Self, ArmError> {
+        cal.validate()?;
+        if bus.protocol() != cal.protocol {
+            bus.set_protocol(cal.protocol);
+        }
+        let ids = cal.ids();
+        for (j, c) in cal.joints.iter().enumerate() {
+            let ping = bus.ping(c.id).map_err(|source| ArmError::MissingServo { joint: j + 1, id: c.id, source })?;
+            let found = match ping.model_number {
+                Some(m) => m,
+                None => bus.read_reg(c.id, &c.model.roles().model_number)? as u16,
+            };
+            if found != c.model.model_number() {
+                return Err(ArmError::WrongModel { joint: j + 1, id: c.id, expected: c.model, found });
+            }
+        }
+        let mut arm = Arm { bus, cal, ids, last_goal: None };
+        arm.check_alarms()?;
+        Ok(arm)
+    }
+
+    /// The calibration.
+    pub fn calibration(&self) -> &Calibration {
+        &self.cal
+    }
+
+    /// The bus (for raw access).
+    pub fn bus_mut(&mut self) -> &mut Bus<T> {
+        &mut self.bus
+    }
+
+    /// The bus, read-only.
+    pub fn bus(&self) -> &Bus<T> {
+        &self.bus
+    }
+
+    /// The transport's clock, s.
+    pub fn now(&self) -> f64 {
+        self.bus.transport().now().as_secs_f64()
+    }
+
+    /// Wait `seconds` on the transport's clock (virtual on the simulator).
+    ///
+    /// # Errors
+    /// Never at present; kept fallible for transports that may fail.
+    pub fn wait(&mut self, seconds: f64) -> Result<(), ArmError> {
+        let t = self.bus.transport().now() + Duration::from_secs_f64(seconds.max(0.0));
+        self.bus.transport_mut().sleep_until(t);
+        Ok(())
+    }
+
+    /// Turn a pending servo alarm into an error.
+    ///
+    /// # Errors
+    /// [`ArmError::ServoAlarm`].
+    pub fn check_alarms(&mut self) -> Result<(), ArmError> {
+        let Some((id, bits)) = self.bus.take_alarm() else { return Ok(()) };
+        let joint = joint_of(&self.ids, id);
+        let (bits, description) = match self.cal.protocol {
+            Protocol::V1 => (bits, describe_servo_error(Protocol::V1, bits)),
+            Protocol::V2 => {
+                let hw = self.bus.read_reg(id, &xl430::HARDWARE_ERROR_STATUS).unwrap_or(0) as u8;
+                (hw, describe_hw_error(hw))
+            }
+        };
+        Err(ArmError::ServoAlarm { joint, id, bits, description })
+    }
+
+    /// Clear servo alarms: reboot X-series servos, re-enable the torque of AX-12A ones
+    /// (then turn it off again). The arm is left with torque off.
+    ///
+    /// # Errors
+    /// Bus errors.
+    pub fn clear_alarms(&mut self) -> Result<(), ArmError> {
+        for j in 0..4 {
+            let c = self.cal.joints[j];
+            match self.cal.protocol {
+                Protocol::V2 => {
+                    if self.bus.read_reg(c.id, &xl430::HARDWARE_ERROR_STATUS)? != 0 {
+                        self.bus.reboot(c.id)?;
+                        self.wait(crate::sim::BOOT_TIME_S * 2.0)?;
+                    }
+                }
+                Protocol::V1 => {
+                    let te = c.model.roles().torque_enable;
+                    let _ = self.bus.write_reg(c.id, &te, 1);
+                    self.bus.write_reg(c.id, &te, 0)?;
+                }
+            }
+        }
+        let _ = self.bus.take_alarm();
+        Ok(())
+    }
+
+    /// Servo positions, raw ticks (for calibration).
+    ///
+    /// # Errors
+    /// Bus errors.
+    pub fn raw_positions(&mut self) -> Result<[i32; 4], ArmError> {
+        let reg = self.cal.joints[0].model.roles().present_position;
+        let size = usize::from(reg.size);
+        let mut buf = [0u8; 16];
+        self.bus.read_group(reg.address, size, &self.ids, &mut buf[..4 * size], GroupRead::Auto)?;
+        Ok(core::array::from_fn(|j| reg.decode(&buf[j * size..(j + 1) * size])))
+    }
+
+    /// Joint angles, rad.
+    ///
+    /// # Errors
+    /// Bus errors; [`ArmError::ServoAlarm`].
+    pub fn positions(&mut self) -> Result<Joints, ArmError> {
+        let raw = self.raw_positions()?;
+        self.check_alarms()?;
+        Ok(Joints::from_fn(|j, _| self.cal.angle(j, f64::from(raw[j]))))
+    }
+
+    /// Positions, speeds, loads, temperatures and voltages.
+    ///
+    /// # Errors
+    /// Bus errors; [`ArmError::ServoAlarm`].
+    pub fn state(&mut self) -> Result<ArmState, ArmError> {
+        let model = self.cal.joints[0].model;
+        let roles = model.roles();
+        let (addr, len) = model.state_block();
+        let len = usize::from(len);
+        let mut buf = vec![0u8; 4 * len];
+        self.bus.read_group(addr, len, &self.ids, &mut buf, GroupRead::Auto)?;
+        self.check_alarms()?;
+        let field = |j: usize, r: &crate::tables::Register| {
+            let o = j * len + usize::from(r.address - addr);
+            r.decode(&buf[o..o + usize::from(r.size)])
+        };
+        let mut s = ArmState { q: Joints::zeros(), qd: Joints::zeros(), load: Joints::zeros(), temperature_c: [0.0; 4], voltage_v: [0.0; 4] };
+        for j in 0..4 {
+            let dir = f64::from(self.cal.joints[j].direction);
+            s.q[j] = self.cal.angle(j, f64::from(field(j, &roles.present_position)));
+            s.qd[j] = dir * model.speed_rad_s(field(j, &roles.present_speed));
+            s.load[j] = dir * model.load_fraction(field(j, &roles.present_load));
+            s.temperature_c[j] = f64::from(field(j, &roles.present_temperature));
+            s.voltage_v[j] = model.voltage_v(field(j, &roles.present_voltage));
+        }
+        Ok(s)
+    }
+
+    /// Set speed limits, hold the present position and turn the torque on.
+    ///
+    /// # Errors
+    /// Bus errors.
+    pub fn torque_on(&mut self) -> Result<(), ArmError> {
+        let q = self.positions()?;
+        for j in 0..4 {
+            let c = self.cal.joints[j];
+            let roles = c.model.roles();
+            self.bus.write_reg(c.id, &roles.speed_limit, c.model.speed_limit_raw(c.max_speed))?;
+        }
+        // Goal = present, so that nothing jumps (clamped into the limits).
+        let q = Joints::from_fn(|j, _| q[j].clamp(self.cal.joints[j].min, self.cal.joints[j].max));
+        self.send_goals(&q)?;
+        for c in self.cal.joints {
+            self.bus.write_reg(c.id, &c.model.roles().torque_enable, 1)?;
+        }
+        Ok(())
+    }
+
+    /// Turn the torque off on every joint (a broadcast sync write, then each servo).
+    ///
+    /// # Errors
+    /// The first servo that could not be reached.
+    pub fn torque_off(&mut self) -> Result<(), ArmError> {
+        let te = self.cal.joints[0].model.roles().torque_enable;
+        let _ = self.bus.sync_write(te.address, 1, &self.ids, &[0; 4]);
+        let mut first = Ok(());
+        for c in self.cal.joints {
+            if let Err(e) = self.bus.write_reg(c.id, &te, 0) {
+                if first.is_ok() {
+                    first = Err(e.into());
+                }
+            }
+        }
+        first
+    }
+
+    fn send_goals(&mut self, q: &Joints) -> Result<(), ArmError> {
+        let reg = self.cal.joints[0].model.roles().goal_position;
+        let size = usize::from(reg.size);
+        let mut data = [0u8; 16];
+        for j in 0..4 {
+            let t = self.cal.ticks(j, q[j]).round() as i32;
+            data[j * size..(j + 1) * size].copy_from_slice(&reg.encode(t)[..size]);
+        }
+        self.bus.sync_write(reg.address, size, &self.ids, &data[..4 * size])?;
+        self.last_goal = Some(*q);
+        Ok(())
+    }
+
+    /// Send goal positions (rad) to every joint in one sync write, after checking the
+    /// limits.
+    ///
+    /// # Errors
+    /// [`ArmError::JointLimit`], [`ArmError::NotFinite`] (nothing sent); bus errors.
+    pub fn command(&mut self, q: &Joints) -> Result<(), ArmError> {
+        self.cal.check(q, None)?;
+        self.send_goals(q)
+    }
+
+    /// The last goal sent.
+    pub fn last_goal(&self) -> Option<Joints> {
+        self.last_goal
+    }
+
+    /// Stop after an error: torque off or hold, best effort.
+    pub fn safe_stop(&mut self, mode: OnError) {
+        match mode {
+            OnError::TorqueOff => {
+                let _ = self.torque_off();
+            }
+            OnError::Hold => {
+                if let Ok(raw) = self.raw_positions() {
+                    let q = Joints::from_fn(|j, _| self.cal.angle(j, f64::from(raw[j])).clamp(self.cal.joints[j].min, self.cal.joints[j].max));
+                    let _ = self.send_goals(&q);
+                }
+            }
+        }
+    }
+
+    /// Check a whole trajectory (limits, speeds, start) and sample it; nothing is sent.
+    ///
+    /// # Errors
+    /// [`ArmError::Options`], [`ArmError::JointLimit`], [`ArmError::SpeedLimit`],
+    /// [`ArmError::NotFinite`].
+    pub fn plan(&self, mut trajectory: impl FnMut(f64) -> Joints, opts: &FollowOptions) -> Result<Vec<Joints>, ArmError> {
+        if !(opts.rate_hz.is_finite() && opts.rate_hz > 0.0 && opts.rate_hz <= 10_000.0) {
+            return Err(ArmError::Options { reason: "rate_hz must be in (0, 10000]" });
+        }
+        if !(opts.duration_s.is_finite() && opts.duration_s >= 0.0 && opts.duration_s * opts.rate_hz < 1e7) {
+            return Err(ArmError::Options { reason: "duration_s must be finite, >= 0, and under 1e7 cycles" });
+        }
+        let n = (opts.duration_s * opts.rate_hz + 1e-9).floor() as usize + 1;
+        let mut samples = Vec::with_capacity(n);
+        for k in 0..n {
+            let t = k as f64 / opts.rate_hz;
+            let q = trajectory(t);
+            self.cal.check(&q, Some(t))?;
+            if let Some(prev) = samples.last() {
+                let d: Joints = q - prev;
+                for j in 0..4 {
+                    let speed = d[j].abs() * opts.rate_hz;
+                    let max = self.cal.joints[j].max_speed;
+                    if speed > max * 1.000_001 {
+                        return Err(ArmError::SpeedLimit { joint: j + 1, speed, max, at_time: t });
+                    }
+                }
+            }
+            samples.push(q);
+        }
+        Ok(samples)
+    }
+
+    /// Follow `trajectory(t)` (rad, t in s from 0) at a fixed rate: each cycle one sync
+    /// write of the goals and one read of the positions. The whole trajectory is checked
+    /// before anything is sent. On an error (or a stop request) the arm is stopped as
+    /// `opts.on_error` says. `on_cycle` sees every cycle.
+    ///
+    /// # Errors
+    /// [`FollowError`] with the error and the report so far.
+    pub fn follow(
+        &mut self,
+        trajectory: impl FnMut(f64) -> Joints,
+        opts: &FollowOptions,
+        mut on_cycle: impl FnMut(&CycleInfo),
+    ) -> Result<FollowReport, FollowError> {
+        let mut report = FollowReport::default();
+        let fail = |error: ArmError, report: &FollowReport| FollowError { error, report: report.clone() };
+        let samples = self.plan(trajectory, opts).map_err(|e| fail(e, &report))?;
+        report.planned_cycles = samples.len();
+        let here = self.positions().map_err(|e| fail(e, &report))?;
+        for j in 0..4 {
+            let d = (samples[0][j] - here[j]).abs();
+            if d > opts.max_start_distance {
+                return Err(fail(ArmError::StartTooFar { joint: j + 1, distance: d }, &report));
+            }
+        }
+        let period = 1.0 / opts.rate_hz;
+        let t0 = self.now();
+        let mut sq = Joints::zeros();
+        let mut consecutive = 0u32;
+        let (mut busy_sum, mut late_sum, mut measured_n) = (0.0, 0.0, 0usize);
+        report.busy_s.min = f64::INFINITY;
+        report.late_s.min = f64::INFINITY;
+        for (k, goal) in samples.iter().enumerate() {
+            if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+                self.safe_stop(opts.on_error);
+                report.stopped = Some(StopReason::Requested);
+                break;
+            }
+            let sched = t0 + k as f64 * period;
+            self.bus.transport_mut().sleep_until(Duration::from_secs_f64(sched));
+            let start = self.now();
+            let late = start - sched;
+            let result = self.send_goals(goal).and_then(|()| self.positions());
+            let busy = self.now() - start;
+            let measured = match result {
+                Ok(q) => {
+                    consecutive = 0;
+                    Some(q)
+                }
+                Err(ArmError::Bus(e)) if e.is_transient() => {
+                    report.failed_cycles += 1;
+                    consecutive += 1;
+                    if consecutive > opts.max_failed_cycles {
+                        self.safe_stop(opts.on_error);
+                        report.cycles = k + 1;
+                        return Err(fail(ArmError::Bus(e), &report));
+                    }
+                    None
+                }
+                Err(e) => {
+                    self.safe_stop(opts.on_error);
+                    report.cycles = k + 1;
+                    return Err(fail(e, &report));
+                }
+            };
+            report.cycles = k + 1;
+            if busy > period {
+                report.overruns += 1;
+            }
+            busy_sum += busy;
+            late_sum += late;
+            report.busy_s.min = report.busy_s.min.min(busy);
+            report.busy_s.max = report.busy_s.max.max(busy);
+            report.late_s.min = report.late_s.min.min(late);
+            report.late_s.max = report.late_s.max.max(late);
+            if let Some(m) = measured {
+                let e: Joints = goal - m;
+                for j in 0..4 {
+                    report.max_following_error[j] = report.max_following_error[j].max(e[j].abs());
+                    sq[j] += e[j] * e[j];
+                }
+                measured_n += 1;
+            }
+            report.elapsed_s = self.now() - t0;
+            on_cycle(&CycleInfo { index: k, t: k as f64 * period, goal: *goal, measured, late_s: late, busy_s: busy });
+        }
+        if report.cycles > 0 {
+            report.busy_s.mean = busy_sum / report.cycles as f64;
+            report.late_s.mean = late_sum / report.cycles as f64;
+        } else {
+            report.busy_s.min = 0.0;
+            report.late_s.min = 0.0;
+        }
+        if measured_n > 0 {
+            report.rms_following_error = sq.map(|s| (s / measured_n as f64).sqrt());
+        }
+        Ok(report)
+    }
+
+    /// Move smoothly (zero speed at both ends) from the present position to `q` in
+    /// `duration_s`, at 50 Hz.
+    ///
+    /// # Errors
+    /// As [`Arm::follow`].
+    pub fn move_to(&mut self, q: &Joints, duration_s: f64, opts: Option<&FollowOptions>) -> Result<FollowReport, FollowError> {
+        let start = self.positions().map_err(|error| FollowError { error, report: FollowReport::default() })?;
+        let target = *q;
+        let mut o = opts.cloned().unwrap_or_else(|| FollowOptions::new(50.0, duration_s));
+        o.duration_s = duration_s;
+        let d = duration_s.max(1e-9);
+        self.follow(
+            move |t| {
+                let s = (t / d).clamp(0.0, 1.0);
+                let b = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                start + (target - start) * b
+            },
+            &o,
+            |_| {},
+        )
+    }
+}
+
+/// Words for X-series Hardware Error Status bits.
+#[must_use]
+pub fn describe_hw_error(bits: u8) -> String {
+    const NAMES: [(u8, &str); 5] = [
+        (xl430::HW_INPUT_VOLTAGE, "input voltage error"),
+        (xl430::HW_OVERHEATING, "overheating"),
+        (xl430::HW_ENCODER, "motor encoder error"),
+        (xl430::HW_ELECTRICAL_SHOCK, "electrical shock"),
+        (xl430::HW_OVERLOAD, "overload"),
+    ];
+    let words: Vec<&str> = NAMES.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
+    if words.is_empty() { "a hardware alert".to_owned() } else { words.join(", ") }
+}

@@ -1,0 +1,165 @@
+//! Finding packets in a byte stream: skip garbage, resync after corruption, never panic.
+//!
+//! ```
+//! use arm_hw::protocol::{Protocol, stream::StreamDecoder};
+//! let mut d = StreamDecoder::<64>::new(Protocol::V1);
+//! d.push(&[0x00, 0x13, 0xFF, 0xFF, 0x01, 0x02, 0x00, 0xFC]); // garbage, then a status
+//! let frame = d.next_frame().unwrap().unwrap();
+//! assert_eq!(frame.id, 1);
+//! assert!(d.next_frame().is_none());
+//! ```
+
+use super::{CodecError, Frame, Protocol, decode_frame, v1, v2};
+
+/// What [`scan`] found at the front of a buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scan {
+    /// A whole valid packet at `start..start + len`.
+    Packet {
+        /// Offset of its header.
+        start: usize,
+        /// Its length.
+        len: usize,
+    },
+    /// A header at `start`, the packet not complete yet; bytes before `start` are garbage.
+    NeedMore {
+        /// Offset of the header.
+        start: usize,
+        /// Bytes needed from `start`.
+        needed: usize,
+    },
+    /// No header; the first `discard` bytes are garbage (the rest may begin a header).
+    Garbage {
+        /// Bytes that can be dropped.
+        discard: usize,
+    },
+    /// A header at some offset, but the packet is corrupt: drop `discard` bytes and scan
+    /// again.
+    Corrupt {
+        /// Bytes that can be dropped (up to just past the bad header).
+        discard: usize,
+        /// What was wrong.
+        error: CodecError,
+    },
+}
+
+/// Look for the first packet in `buf`.
+#[must_use]
+pub fn scan(protocol: Protocol, buf: &[u8]) -> Scan {
+    let start = match protocol {
+        Protocol::V1 => v1::find_header(buf),
+        Protocol::V2 => v2::find_header(buf),
+    };
+    let Some(start) = start else {
+        // A lone trailing 0xFF may begin a v1 header.
+        let keep = usize::from(buf.last() == Some(&0xFF));
+        return Scan::Garbage { discard: buf.len() - keep };
+    };
+    match decode_frame(protocol, &buf[start..]) {
+        Ok((_, len)) => Scan::Packet { start, len },
+        Err(CodecError::Incomplete { needed }) => Scan::NeedMore { start, needed },
+        Err(error) => Scan::Corrupt { discard: start + 1, error },
+    }
+}
+
+/// A decoder with a fixed buffer of `N` bytes that yields packets from a byte stream.
+#[derive(Debug, Clone)]
+pub struct StreamDecoder<const N: usize> {
+    protocol: Protocol,
+    buf: [u8; N],
+    len: usize,
+    /// Bytes at the front that belong to the packet last returned.
+    consumed: usize,
+    dropped: usize,
+}
+
+impl<const N: usize> StreamDecoder<N> {
+    /// An empty decoder.
+    #[must_use]
+    pub fn new(protocol: Protocol) -> Self {
+        StreamDecoder { protocol, buf: [0; N], len: 0, consumed: 0, dropped: 0 }
+    }
+
+    /// The protocol this decoder expects.
+    #[must_use]
+    pub fn protocol(&self) -> Protocol {
+        self.protocol
+    }
+
+    fn drop_front(&mut self, n: usize) {
+        let n = n.min(self.len);
+        self.buf.copy_within(n..self.len, 0);
+        self.len -= n;
+    }
+
+    /// Append bytes; returns how many were taken (fewer than given when the buffer is full:
+    /// call [`StreamDecoder::next_frame`] and push the rest).
+    pub fn push(&mut self, bytes: &[u8]) -> usize {
+        if self.consumed > 0 {
+            self.drop_front(self.consumed);
+            self.consumed = 0;
+        }
+        let n = bytes.len().min(N - self.len);
+        self.buf[self.len..self.len + n].copy_from_slice(&bytes[..n]);
+        self.len += n;
+        n
+    }
+
+    /// Bytes waiting in the buffer.
+    #[must_use]
+    pub fn buffered(&self) -> usize {
+        self.len - self.consumed
+    }
+
+    /// Garbage bytes dropped so far (noise, corrupt packets).
+    #[must_use]
+    pub fn dropped(&self) -> usize {
+        self.dropped
+    }
+
+    /// Forget everything buffered.
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.consumed = 0;
+    }
+
+    /// The next packet: `None` when more bytes are needed, `Some(Err)` for a corrupt packet
+    /// that was skipped (call again to go on), `Some(Ok)` for a valid one.
+    pub fn next_frame(&mut self) -> Option<Result<Frame<'_>, CodecError>> {
+        if self.consumed > 0 {
+            self.drop_front(self.consumed);
+            self.consumed = 0;
+        }
+        loop {
+            match scan(self.protocol, &self.buf[..self.len]) {
+                Scan::Packet { start, len } => {
+                    self.dropped += start;
+                    self.drop_front(start);
+                    self.consumed = len;
+                    return Some(decode_frame(self.protocol, &self.buf[..len]).map(|(f, _)| f));
+                }
+                Scan::NeedMore { start, needed } => {
+                    self.dropped += start;
+                    self.drop_front(start);
+                    if needed > N {
+                        // It can never fit: a corrupt length field. Skip this header.
+                        self.dropped += 1;
+                        self.drop_front(1);
+                        return Some(Err(CodecError::BadLength { len: needed }));
+                    }
+                    return None;
+                }
+                Scan::Garbage { discard } => {
+                    self.dropped += discard;
+                    self.drop_front(discard);
+                    return None;
+                }
+                Scan::Corrupt { discard, error } => {
+                    self.dropped += discard;
+                    self.drop_front(discard);
+                    return Some(Err(error));
+                }
+            }
+        }
+    }
+}

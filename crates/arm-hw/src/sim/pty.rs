@@ -1,0 +1,139 @@
+//! Serve a simulated bus on a pseudo-terminal, so any Dynamixel client (ROBOTIS
+//! DynamixelSDK, Dynamixel Wizard, this crate's serial transport) can open it like a USB
+//! adapter.
+
+use std::fs::File;
+use std::io::{Read, Write};
+use std::os::fd::AsFd;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use nix::fcntl::OFlag;
+use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+use nix::pty::{PtyMaster, grantpt, posix_openpt, ptsname_r, unlockpt};
+use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+
+use super::{ServoBus, SimStats};
+
+/// Failures of the pseudo-terminal server.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PtyError {
+    /// Creating or configuring the pseudo-terminal failed.
+    #[error("cannot create a pseudo-terminal ({op}): {source}; is /dev/ptmx available?")]
+    Setup {
+        /// The step.
+        op: &'static str,
+        /// Why.
+        source: nix::Error,
+    },
+    /// Reading or writing it failed.
+    #[error("pseudo-terminal I/O failed: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Something the server reports while it runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum ServeEvent {
+    /// The first Protocol 2.0 packet without byte stuffing was received (and accepted).
+    UnstuffedPacket,
+}
+
+/// A simulated bus served on a pseudo-terminal.
+pub struct PtyServer {
+    master: PtyMaster,
+    // Kept open so that the master never sees a hang-up between clients.
+    _slave: File,
+    path: String,
+    bus: ServoBus,
+    start: Instant,
+}
+
+impl std::fmt::Debug for PtyServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PtyServer").field("path", &self.path).field("bus", &self.bus).finish_non_exhaustive()
+    }
+}
+
+impl PtyServer {
+    /// Create the pseudo-terminal (raw mode) for `bus`.
+    ///
+    /// # Errors
+    /// [`PtyError::Setup`].
+    pub fn open(mut bus: ServoBus) -> Result<Self, PtyError> {
+        let setup = |op| move |source| PtyError::Setup { op, source };
+        let master = posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY).map_err(setup("posix_openpt"))?;
+        grantpt(&master).map_err(setup("grantpt"))?;
+        unlockpt(&master).map_err(setup("unlockpt"))?;
+        let path = ptsname_r(&master).map_err(setup("ptsname"))?;
+        let slave = std::fs::OpenOptions::new().read(true).write(true).open(&path)?;
+        let mut t = tcgetattr(slave.as_fd()).map_err(setup("tcgetattr"))?;
+        cfmakeraw(&mut t);
+        tcsetattr(slave.as_fd(), SetArg::TCSANOW, &t).map_err(setup("tcsetattr"))?;
+        // A client's write may reach us in pieces; only a long silence ends a packet.
+        bus.set_idle_reset(0.05);
+        Ok(PtyServer { master, _slave: slave, path, bus, start: Instant::now() })
+    }
+
+    /// The device path clients open (`/dev/pts/N`).
+    #[must_use]
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// The simulated servos.
+    pub fn bus(&mut self) -> &mut ServoBus {
+        &mut self.bus
+    }
+
+    /// Serve until `stop` is set; `on_event` hears about notable events. Returns the
+    /// simulator's counters.
+    ///
+    /// # Errors
+    /// [`PtyError::Io`].
+    pub fn run(&mut self, stop: &AtomicBool, mut on_event: impl FnMut(ServeEvent)) -> Result<SimStats, PtyError> {
+        let mut buf = [0u8; 4096];
+        let mut out = Vec::new();
+        let mut reply = Vec::new();
+        let mut warned = false;
+        while !stop.load(Ordering::Relaxed) {
+            let ready = {
+                let mut fds = [PollFd::new(self.master.as_fd(), PollFlags::POLLIN)];
+                match poll(&mut fds, PollTimeout::from(20u16)) {
+                    Ok(n) => n > 0 && fds[0].revents().is_some_and(|r| r.contains(PollFlags::POLLIN)),
+                    Err(nix::Error::EINTR) => false,
+                    Err(e) => return Err(PtyError::Io(e.into())),
+                }
+            };
+            let t = self.start.elapsed().as_secs_f64();
+            if !ready {
+                self.bus.advance(t);
+                continue;
+            }
+            let n = match self.master.read(&mut buf) {
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted || e.kind() == std::io::ErrorKind::WouldBlock => continue,
+                Err(e) => return Err(e.into()),
+            };
+            if n == 0 {
+                std::thread::sleep(Duration::from_millis(5));
+                continue;
+            }
+            // The pseudo-terminal has no baud rate: listen at the servos' own.
+            let baud = self.bus.servos().first().map_or(1_000_000, super::SimServo::baud);
+            out.clear();
+            self.bus.receive(&buf[..n], t, baud, &mut out);
+            if !warned && self.bus.stats().unstuffed_packets > 0 {
+                warned = true;
+                on_event(ServeEvent::UnstuffedPacket);
+            }
+            if !out.is_empty() {
+                reply.clear();
+                reply.extend(out.iter().map(|&(_, b)| b));
+                self.master.write_all(&reply)?;
+            }
+        }
+        Ok(self.bus.stats())
+    }
+}
