@@ -12,7 +12,7 @@ use core::f64::consts::{FRAC_PI_2, PI, TAU};
 use nalgebra::Vector3;
 
 use crate::error::{Error, check_finite};
-use crate::math::{angle_diff, asin, atan2, hypot, sin_cos, sqrt, wrap_angle};
+use crate::math::{angle_diff, asin, atan2, sin_cos, sqrt, wrap_angle};
 use crate::model::{ArmModel, Joints};
 
 /// Slack allowed for rounding at the edge of the workspace and at joint limits.
@@ -268,15 +268,6 @@ fn geometry(model: &ArmModel) -> Result<Geometry, Error> {
     })
 }
 
-/// Wrist-point coordinates in the arm plane for a base orientation: (u, v, |w|).
-#[inline]
-fn wrist(g: &Geometry, radial: f64, z: f64, pitch: f64) -> (f64, f64, f64) {
-    let (sp, cp) = sin_cos(pitch);
-    let u = radial - g.a1 - g.l4x * cp + g.l4y * sp;
-    let v = z - g.d1 - g.l4x * sp - g.l4y * cp;
-    (u, v, hypot(u, v))
-}
-
 /// Distance (m) by which a wrist distance misses the annulus `[|a2-a3|, a2+a3]`.
 #[inline]
 fn annulus_miss(g: &Geometry, w: f64) -> f64 {
@@ -322,6 +313,92 @@ fn fit_limits(model: &ArmModel, q: &mut Joints) -> Option<LimitViolation> {
     first
 }
 
+/// What every branch of one target shares: computed once.
+#[derive(Debug, Clone, Copy)]
+struct Prepared {
+    rho: f64,
+    bearing: f64,
+    sp: f64,
+    cp: f64,
+}
+
+#[inline]
+fn prepare(target: &TipTarget) -> Prepared {
+    let p = target.position;
+    let (sp, cp) = sin_cos(target.pitch);
+    Prepared {
+        rho: sqrt(p.x * p.x + p.y * p.y),
+        bearing: atan2(p.y, p.x),
+        sp,
+        cp,
+    }
+}
+
+/// The planar two-link problem of one base orientation.
+#[derive(Debug, Clone, Copy)]
+struct Planar {
+    q1: f64,
+    u: f64,
+    v: f64,
+    c3: f64,
+    s3_abs: f64,
+}
+
+/// Solve the wrist position for one base orientation; `Err(miss)` when unreachable.
+#[inline]
+fn solve_base(g: &Geometry, pre: &Prepared, z: f64, base: Base) -> Result<Planar, f64> {
+    let (q1, radial) = match base {
+        Base::Front => (pre.bearing, pre.rho),
+        Base::Flipped => (pre.bearing + PI, -pre.rho),
+    };
+    // The wrist: the tip pulled back along link 4 (and the tool offset) in the arm plane.
+    let u = radial - g.a1 - g.l4x * pre.cp + g.l4y * pre.sp;
+    let v = z - g.d1 - g.l4x * pre.sp - g.l4y * pre.cp;
+    let w2 = u * u + v * v;
+    let miss = annulus_miss(g, sqrt(w2));
+    if miss > EDGE_TOL * (g.a2 + g.a3) {
+        return Err(miss);
+    }
+    let c3 = ((w2 - g.a2 * g.a2 - g.a3 * g.a3) / (2.0 * g.a2 * g.a3)).clamp(-1.0, 1.0);
+    Ok(Planar {
+        q1,
+        u,
+        v,
+        c3,
+        s3_abs: sqrt(1.0 - c3 * c3),
+    })
+}
+
+/// Finish one elbow of a planar solution.
+#[inline]
+fn solve_elbow(model: &ArmModel, g: &Geometry, pl: &Planar, pitch: f64, branch: Branch) -> IkSolution {
+    let s3 = match branch.elbow {
+        Elbow::Up => -pl.s3_abs,
+        Elbow::Down => pl.s3_abs,
+    };
+    let t3 = atan2(s3, pl.c3);
+    // t2 = atan2(v, u) - atan2(k2, k1), folded into one atan2.
+    let (k1, k2) = (g.a2 + g.a3 * pl.c3, g.a3 * s3);
+    let t2 = atan2(pl.v * k1 - pl.u * k2, pl.u * k1 + pl.v * k2);
+    let t4 = pitch - t2 - t3;
+    // Joint variables from DH angles (theta = q + offset); for alpha1 = -pi/2 the planar
+    // angles change sign.
+    let s = g.s_alpha1;
+    let mut q = Joints::new(
+        wrap_angle(pl.q1 - g.offsets[0]),
+        wrap_angle(s * t2 - g.offsets[1]),
+        wrap_angle(s * t3 - g.offsets[2]),
+        wrap_angle(s * t4 - g.offsets[3]),
+    );
+    let violation = fit_limits(model, &mut q);
+    IkSolution {
+        q,
+        branch,
+        pitch,
+        violation,
+    }
+}
+
 /// Solve one branch, given the geometry. `Err(miss)` when unreachable.
 #[inline]
 fn solve_branch(
@@ -330,46 +407,9 @@ fn solve_branch(
     target: &TipTarget,
     branch: Branch,
 ) -> Result<IkSolution, f64> {
-    let p = target.position;
-    let rho = hypot(p.x, p.y);
-    let base_angle = atan2(p.y, p.x);
-    // With alpha1 = -pi/2 the arm plane's x axis is the same but "up" is -z1 and joint
-    // rotations about z1 run the other way; the sign flip folds both into one solution.
-    let (q1, radial) = match branch.base {
-        Base::Front => (base_angle, rho),
-        Base::Flipped => (base_angle + PI, -rho),
-    };
-    let (u, v, w) = wrist(g, radial, p.z, target.pitch);
-    let miss = annulus_miss(g, w);
-    if miss > EDGE_TOL * (g.a2 + g.a3) {
-        return Err(miss);
-    }
-    let mut c3 = (w * w - g.a2 * g.a2 - g.a3 * g.a3) / (2.0 * g.a2 * g.a3);
-    c3 = c3.clamp(-1.0, 1.0);
-    let s3_abs = sqrt(1.0 - c3 * c3);
-    let s3 = match branch.elbow {
-        Elbow::Up => -s3_abs,
-        Elbow::Down => s3_abs,
-    };
-    let t3 = atan2(s3, c3);
-    let t2 = atan2(v, u) - atan2(g.a3 * s3, g.a2 + g.a3 * c3);
-    let t4 = target.pitch - t2 - t3;
-    // Joint variables from DH angles (theta = q + offset); for alpha1 = -pi/2 the planar
-    // angles change sign.
-    let s = g.s_alpha1;
-    let mut q = Joints::new(
-        wrap_angle(q1 - g.offsets[0]),
-        wrap_angle(s * t2 - g.offsets[1]),
-        wrap_angle(s * t3 - g.offsets[2]),
-        wrap_angle(s * t4 - g.offsets[3]),
-    );
-    let violation = fit_limits(model, &mut q);
-    Ok(IkSolution {
-        q,
-        branch,
-        pitch: target.pitch,
-        violation,
-    })
+    let pre = prepare(target);
+    let pl = solve_base(g, &pre, target.position.z, branch.base)?;
+    Ok(solve_elbow(model, g, &pl, target.pitch, branch))
 }
 
 fn check_target(target: &TipTarget) -> Result<(), Error> {
@@ -394,10 +434,15 @@ pub fn ik_all(model: &ArmModel, target: &TipTarget) -> Result<IkSolutions, Error
 
 /// Push every reachable branch; return the smallest miss of the unreachable ones.
 fn push_branches(model: &ArmModel, g: &Geometry, target: &TipTarget, out: &mut IkSolutions) -> f64 {
+    let pre = prepare(target);
     let mut miss = f64::INFINITY;
-    for branch in Branch::ALL {
-        match solve_branch(model, g, target, branch) {
-            Ok(s) => out.push(s),
+    for base in [Base::Front, Base::Flipped] {
+        match solve_base(g, &pre, target.position.z, base) {
+            Ok(pl) => {
+                for elbow in [Elbow::Up, Elbow::Down] {
+                    out.push(solve_elbow(model, g, &pl, target.pitch, Branch { base, elbow }));
+                }
+            }
             Err(m) => miss = miss.min(m),
         }
     }
