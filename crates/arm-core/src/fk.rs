@@ -91,23 +91,33 @@ pub fn forward(model: &ArmModel, q: &Joints) -> Kinematics {
 /// `parent * dh_transform(row, q)`, column by column: rotating about the parent's z axis
 /// mixes only its first two columns, and the twist only the last two, which is about half
 /// the work of a general product (and exact for a zero twist).
-#[inline]
+#[inline(always)]
 fn compose_dh(parent: &Pose, row: &DhRow, q: f64) -> Pose {
     let (st, ct) = sin_cos(q + row.theta_offset);
     let r = parent.rotation.matrix();
-    let (x, y, z) = (r.column(0), r.column(1), r.column(2));
-    let xn = x * ct + y * st;
-    let yr = y * ct - x * st;
+    let x = [r[(0, 0)], r[(1, 0)], r[(2, 0)]];
+    let y = [r[(0, 1)], r[(1, 1)], r[(2, 1)]];
+    let z = [r[(0, 2)], r[(1, 2)], r[(2, 2)]];
+    let xn = [0, 1, 2].map(|k| x[k] * ct + y[k] * st);
+    let yr = [0, 1, 2].map(|k| y[k] * ct - x[k] * st);
     let (yn, zn) = if row.alpha == 0.0 {
-        (yr, z.into_owned())
+        (yr, z)
     } else {
         let (sa, ca) = sin_cos_exact(row.alpha);
-        (yr * ca + z * sa, z * ca - yr * sa)
+        (
+            [0, 1, 2].map(|k| yr[k] * ca + z[k] * sa),
+            [0, 1, 2].map(|k| z[k] * ca - yr[k] * sa),
+        )
     };
-    let t = parent.translation.vector + xn * row.a + z * row.d;
+    let p = parent.translation.vector;
+    let t = [0, 1, 2].map(|k| p[k] + xn[k] * row.a + z[k] * row.d);
     Pose::from_parts(
-        Translation3::from(t),
-        Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[xn, yn, zn])),
+        Translation3::new(t[0], t[1], t[2]),
+        Rotation3::from_matrix_unchecked(Matrix3::new(
+            xn[0], yn[0], zn[0], //
+            xn[1], yn[1], zn[1], //
+            xn[2], yn[2], zn[2],
+        )),
     )
 }
 

@@ -371,7 +371,13 @@ fn solve_base(g: &Geometry, pre: &Prepared, z: f64, base: Base) -> Result<Planar
 
 /// Finish one elbow of a planar solution.
 #[inline]
-fn solve_elbow(model: &ArmModel, g: &Geometry, pl: &Planar, pitch: f64, branch: Branch) -> IkSolution {
+fn solve_elbow(
+    model: &ArmModel,
+    g: &Geometry,
+    pl: &Planar,
+    pitch: f64,
+    branch: Branch,
+) -> IkSolution {
     let s3 = match branch.elbow {
         Elbow::Up => -pl.s3_abs,
         Elbow::Down => pl.s3_abs,
@@ -440,7 +446,13 @@ fn push_branches(model: &ArmModel, g: &Geometry, target: &TipTarget, out: &mut I
         match solve_base(g, &pre, target.position.z, base) {
             Ok(pl) => {
                 for elbow in [Elbow::Up, Elbow::Down] {
-                    out.push(solve_elbow(model, g, &pl, target.pitch, Branch { base, elbow }));
+                    out.push(solve_elbow(
+                        model,
+                        g,
+                        &pl,
+                        target.pitch,
+                        Branch { base, elbow },
+                    ));
                 }
             }
             Err(m) => miss = miss.min(m),
