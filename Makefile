@@ -47,7 +47,10 @@ test-rust: deps-system
 bench-build: deps-system
 	cargo bench --workspace --no-run $(addprefix --exclude ,$(CARGO_TEST_EXCLUDE))
 
+# armcore (crates/arm-py): build and install the extension into the venv, then its pytest
+# suite (which also runs mypy.stubtest on the stubs).
 test-python: deps-system venv
-	@echo "no Python tests yet"
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -m crates/arm-py/Cargo.toml
+	$(PY) -m pytest -q -p no:cacheprovider crates/arm-py/tests
 
 test: lint test-rust bench-build test-python

@@ -1,0 +1,155 @@
+# Hand-written stubs of the native module, checked by mypy.stubtest in the test suite.
+# Shapes: one configuration (4,) or a batch (N, 4); outputs (...) or (N, ...). SI units.
+from typing import Literal, Optional, Union, final
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+__all__ = [
+    "ArmError",
+    "ArmModel",
+    "IkSolution",
+    "JointLimitError",
+    "NumericalError",
+    "SingularError",
+    "UnreachableError",
+    "UnsupportedModelError",
+    "__version__",
+    "camera_optical_pose",
+    "camera_pose",
+    "circle_configurations",
+    "circle_points",
+    "condition_number",
+    "frames",
+    "ik_all",
+    "ik_branch",
+    "ik_closest",
+    "ik_o4_x4z",
+    "inverse_velocity",
+    "jacobian_camera",
+    "jacobian_point",
+    "jacobian_stylus",
+    "manipulability",
+    "pitch",
+    "reachable",
+    "singular_values",
+    "static_torques",
+    "static_torques_tip_force",
+    "stylus_pose",
+    "task_jacobian",
+    "tip_position",
+]
+
+_FloatArray = npt.NDArray[np.float64]
+_BoolArray = npt.NDArray[np.bool_]
+_ArrayLike = npt.ArrayLike
+_Branch = Literal["front_up", "front_down", "flipped_up", "flipped_down"]
+
+class ArmError(Exception): ...
+class UnreachableError(ArmError): ...
+class JointLimitError(ArmError): ...
+class SingularError(ArmError): ...
+class UnsupportedModelError(ArmError): ...
+class NumericalError(ArmError): ...
+
+@final
+class ArmModel:
+    def __new__(
+        cls,
+        *,
+        base: Optional[ArmModel] = None,
+        dh: Optional[_ArrayLike] = None,
+        tool: Optional[_ArrayLike] = None,
+        camera: Optional[_ArrayLike] = None,
+        limits: Optional[_ArrayLike] = None,
+        masses: Optional[_ArrayLike] = None,
+        coms: Optional[_ArrayLike] = None,
+        inertias: Optional[_ArrayLike] = None,
+        gravity: Optional[_ArrayLike] = None,
+    ) -> ArmModel: ...
+    @staticmethod
+    def dtu(i0: Optional[float] = None) -> ArmModel: ...
+    @property
+    def dh(self) -> _FloatArray: ...
+    @property
+    def tool(self) -> _FloatArray: ...
+    @property
+    def camera(self) -> _FloatArray: ...
+    @property
+    def limits(self) -> _FloatArray: ...
+    @property
+    def masses(self) -> _FloatArray: ...
+    @property
+    def coms(self) -> _FloatArray: ...
+    @property
+    def inertias(self) -> _FloatArray: ...
+    @property
+    def gravity(self) -> _FloatArray: ...
+    def check_limits(self, q: _ArrayLike) -> None: ...
+
+@final
+class IkSolution:
+    @property
+    def q(self) -> _FloatArray: ...
+    @property
+    def branch(self) -> _Branch: ...
+    @property
+    def pitch(self) -> float: ...
+    @property
+    def valid(self) -> bool: ...
+    @property
+    def violation(self) -> Optional[tuple[int, float, float, float]]: ...
+
+def frames(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def stylus_pose(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def camera_pose(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def camera_optical_pose(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def tip_position(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def pitch(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> Union[float, _FloatArray]: ...
+def jacobian_stylus(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def jacobian_camera(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def jacobian_point(q: _ArrayLike, point: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def task_jacobian(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def inverse_velocity(
+    q: _ArrayLike,
+    v: _ArrayLike,
+    pitch_rate: Optional[_ArrayLike] = None,
+    *,
+    model: Optional[ArmModel] = None,
+) -> _FloatArray: ...
+def singular_values(j: _ArrayLike) -> _FloatArray: ...
+def condition_number(j: _ArrayLike) -> Union[float, _FloatArray]: ...
+def manipulability(j: _ArrayLike) -> Union[float, _FloatArray]: ...
+def static_torques(j: _ArrayLike, wrench: _ArrayLike) -> _FloatArray: ...
+def static_torques_tip_force(
+    q: _ArrayLike, force: Optional[_ArrayLike] = None, *, model: Optional[ArmModel] = None
+) -> _FloatArray: ...
+def ik_all(
+    position: _ArrayLike, pitch: _ArrayLike, *, model: Optional[ArmModel] = None
+) -> Union[list[IkSolution], tuple[_FloatArray, _BoolArray, _BoolArray]]: ...
+def ik_branch(
+    position: _ArrayLike,
+    pitch: _ArrayLike,
+    branch: str = "front_up",
+    *,
+    check_limits: bool = True,
+    model: Optional[ArmModel] = None,
+) -> _FloatArray: ...
+def ik_closest(
+    position: _ArrayLike, pitch: _ArrayLike, q_ref: _ArrayLike, *, model: Optional[ArmModel] = None
+) -> _FloatArray: ...
+def ik_o4_x4z(o4: _ArrayLike, x4z: float, *, model: Optional[ArmModel] = None) -> list[IkSolution]: ...
+def reachable(
+    position: _ArrayLike, pitch: _ArrayLike, *, model: Optional[ArmModel] = None
+) -> Union[bool, _BoolArray]: ...
+def circle_configurations(
+    n: int = 37,
+    *,
+    centre: Optional[_ArrayLike] = None,
+    radius: float = 0.032,
+    pitch: float = 0.0,
+    branch: str = "front_up",
+    model: Optional[ArmModel] = None,
+) -> _FloatArray: ...
+def circle_points(n: int = 37, *, centre: Optional[_ArrayLike] = None, radius: float = 0.032) -> _FloatArray: ...

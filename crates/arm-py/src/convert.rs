@@ -1,0 +1,376 @@
+//! numpy in, numpy out: argument checking, batch loops without the GIL, output arrays.
+
+use std::borrow::Cow;
+
+use numpy::ndarray::{ArrayD, IxDyn};
+use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyFloat;
+
+use crate::errors::bad_arg;
+
+/// Batches at least this long are split over the machine's cores.
+const PARALLEL_MIN_ROWS: usize = 8192;
+
+/// A checked float64 input: a shape and its values in C order.
+pub struct FloatArg<'py> {
+    /// Kept alive so that a borrowed slice stays valid.
+    _keep: Option<numpy::PyReadonlyArrayDyn<'py, f64>>,
+    /// Shape of the array.
+    pub shape: Vec<usize>,
+    /// Values in C order (borrowed when the array is C-contiguous float64).
+    pub data: Cow<'py, [f64]>,
+}
+
+fn shape_str(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => {
+            let parts: Vec<String> = shape.iter().map(ToString::to_string).collect();
+            format!("({})", parts.join(", "))
+        }
+    }
+}
+
+/// Read any array-like of real numbers as float64, or fail with a `ValueError` naming
+/// the argument. Booleans, complex numbers, strings and ragged lists are refused.
+pub fn float_arg<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<FloatArg<'py>> {
+    let arr: Bound<'py, PyArrayDyn<f64>> = match obj.cast::<PyArrayDyn<f64>>() {
+        Ok(a) => a.clone(),
+        Err(_) => convert_slow(obj, name)?,
+    };
+    let ro = arr.readonly();
+    let shape = ro.shape().to_vec();
+    // `as_slice` also accepts Fortran order; only C order is the row layout we read.
+    let c_slice = if ro.is_c_contiguous() {
+        ro.as_slice().ok()
+    } else {
+        None
+    };
+    let data: Cow<'py, [f64]> = match c_slice {
+        // SAFETY: the buffer belongs to the array that `ro` keeps alive and borrowed
+        // read-only inside the returned struct, so it outlives every use of `data`.
+        Some(s) => Cow::Borrowed(unsafe { core::slice::from_raw_parts(s.as_ptr(), s.len()) }),
+        // Logical (C) order of a strided or Fortran-ordered array.
+        None => Cow::Owned(ro.as_array().iter().copied().collect()),
+    };
+    Ok(FloatArg {
+        _keep: Some(ro),
+        shape,
+        data,
+    })
+}
+
+fn convert_slow<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let py = obj.py();
+    if obj.is_none() {
+        return Err(bad_arg(name, "got None; pass an array of numbers"));
+    }
+    let np = py.import("numpy")?;
+    let arr = np
+        .call_method1("asarray", (obj,))
+        .map_err(|e| bad_arg(name, format!("cannot read it as an array of numbers ({e})")))?;
+    let dtype = arr.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "i" | "u" | "f") {
+        return Err(bad_arg(
+            name,
+            format!(
+                "expected real numbers (float64), got dtype {}; pass floats",
+                dtype.str()?
+            ),
+        ));
+    }
+    let f = np.getattr("float64")?;
+    let conv = arr.call_method1("astype", (f,))?;
+    conv.cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| bad_arg(name, "could not convert to a float64 array"))
+}
+
+/// Refuse NaN and infinity, naming the argument and the first bad row.
+pub fn check_finite(name: &str, data: &[f64], row_len: usize, batched: bool) -> PyResult<()> {
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        let msg = if batched && row_len > 0 {
+            format!(
+                "row {} contains NaN or infinity ({}); pass finite numbers",
+                i / row_len,
+                data[i]
+            )
+        } else {
+            format!(
+                "contains NaN or infinity ({}); pass finite numbers",
+                data[i]
+            )
+        };
+        return Err(bad_arg(name, msg));
+    }
+    Ok(())
+}
+
+/// A per-row input of `W` numbers: shape `(W,)` (one) or `(N, W)` (a batch).
+pub struct Rows<'py> {
+    /// The values, `n * W` of them.
+    pub arg: FloatArg<'py>,
+    /// Number of rows.
+    pub n: usize,
+    /// `false` for a single `(W,)` input.
+    pub batched: bool,
+}
+
+/// Read a `(W,)` or `(N, W)` input; `unit` names the quantity in error messages.
+pub fn rows<'py, const W: usize>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Rows<'py>> {
+    let arg = float_arg(obj, name)?;
+    let (n, batched) = match arg.shape.as_slice() {
+        [w] if *w == W => (1, false),
+        [n, w] if *w == W => (*n, true),
+        s => {
+            return Err(bad_arg(
+                name,
+                format!("expected shape ({W},) or (N, {W}), got {}", shape_str(s)),
+            ));
+        }
+    };
+    check_finite(name, &arg.data, W, batched)?;
+    Ok(Rows { arg, n, batched })
+}
+
+/// A per-row matrix input of shape `(R, C)` or `(N, R, C)`.
+pub fn matrices<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    r: usize,
+    c: usize,
+) -> PyResult<Rows<'py>> {
+    let arg = float_arg(obj, name)?;
+    let (n, batched) = match arg.shape.as_slice() {
+        [a, b] if *a == r && *b == c => (1, false),
+        [n, a, b] if *a == r && *b == c => (*n, true),
+        s => {
+            return Err(bad_arg(
+                name,
+                format!(
+                    "expected shape ({r}, {c}) or (N, {r}, {c}), got {}",
+                    shape_str(s)
+                ),
+            ));
+        }
+    };
+    check_finite(name, &arg.data, r * c, batched)?;
+    Ok(Rows { arg, n, batched })
+}
+
+/// A scalar or `(N,)` input matched to a batch of `n` rows (a scalar is used for all).
+pub enum PerRow<'py> {
+    /// One value for every row.
+    Scalar(f64),
+    /// One value per row.
+    Each(FloatArg<'py>),
+}
+
+impl PerRow<'_> {
+    /// A plain view for use without the GIL.
+    pub fn view(&self) -> PerRowView<'_> {
+        match self {
+            PerRow::Scalar(v) => PerRowView::Scalar(*v),
+            PerRow::Each(a) => PerRowView::Each(&a.data),
+        }
+    }
+}
+
+/// Read a float or an `(N,)` array for `n` rows.
+pub fn per_row<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    n: usize,
+    batched: bool,
+) -> PyResult<PerRow<'py>> {
+    if let Ok(f) = obj.cast::<PyFloat>() {
+        let v = f.value();
+        check_finite(name, &[v], 1, false)?;
+        return Ok(PerRow::Scalar(v));
+    }
+    let arg = float_arg(obj, name)?;
+    match arg.shape.as_slice() {
+        [] => {
+            let v = arg.data[0];
+            check_finite(name, &[v], 1, false)?;
+            Ok(PerRow::Scalar(v))
+        }
+        [m] if batched && *m == n => {
+            check_finite(name, &arg.data, 1, true)?;
+            Ok(PerRow::Each(arg))
+        }
+        s => Err(bad_arg(
+            name,
+            if batched {
+                format!("expected a number or shape ({n},), got {}", shape_str(s))
+            } else {
+                format!("expected a number, got shape {}", shape_str(s))
+            },
+        )),
+    }
+}
+
+/// A vector argument that is either one `(W,)` for all rows or `(N, W)`, one per row.
+pub fn rows_for<'py, const W: usize>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    n: usize,
+    batched: bool,
+) -> PyResult<Rows<'py>> {
+    let r = rows::<W>(obj, name)?;
+    if r.batched && (!batched || r.n != n) {
+        let want = if batched {
+            format!("({W},) or ({n}, {W})")
+        } else {
+            format!("({W},)")
+        };
+        return Err(bad_arg(
+            name,
+            format!("expected shape {want}, got {}", shape_str(&r.arg.shape)),
+        ));
+    }
+    Ok(r)
+}
+
+impl Rows<'_> {
+    /// Row `i` (or the single row for every `i` when not batched).
+    #[inline]
+    pub fn row<const W: usize>(&self, i: usize) -> [f64; W] {
+        self.view().row::<W>(i)
+    }
+
+    /// A plain view that can cross into threads without the GIL.
+    pub fn view(&self) -> View<'_> {
+        View {
+            data: &self.arg.data,
+            batched: self.batched,
+        }
+    }
+}
+
+/// The values of [`Rows`] without the Python object: `Send + Sync`.
+#[derive(Clone, Copy)]
+pub struct View<'a> {
+    /// Values in C order.
+    pub data: &'a [f64],
+    /// `false` when one row serves every index.
+    pub batched: bool,
+}
+
+impl View<'_> {
+    /// Row `i` (or the single row for every `i` when not batched).
+    #[inline]
+    pub fn row<const W: usize>(&self, i: usize) -> [f64; W] {
+        let k = if self.batched { i } else { 0 };
+        let mut out = [0.0; W];
+        out.copy_from_slice(&self.data[k * W..(k + 1) * W]);
+        out
+    }
+}
+
+/// The values of [`PerRow`] without the Python object.
+#[derive(Clone, Copy)]
+pub enum PerRowView<'a> {
+    /// One value for every row.
+    Scalar(f64),
+    /// One value per row.
+    Each(&'a [f64]),
+}
+
+impl PerRowView<'_> {
+    /// The value for row `i`.
+    #[inline]
+    pub fn get(&self, i: usize) -> f64 {
+        match self {
+            PerRowView::Scalar(v) => *v,
+            PerRowView::Each(a) => a[i],
+        }
+    }
+}
+
+/// Run `f(i, out_row)` for every row `i < n` into a fresh buffer of `n * width` values,
+/// over several threads for long batches. The first error (lowest row) wins.
+pub fn map_rows<E: Send>(
+    n: usize,
+    width: usize,
+    f: impl Fn(usize, &mut [f64]) -> Result<(), E> + Sync,
+) -> Result<Vec<f64>, (usize, E)> {
+    let mut out = vec![0.0; n * width];
+    if width == 0 {
+        return Ok(out);
+    }
+    let threads = if n >= PARALLEL_MIN_ROWS {
+        std::thread::available_parallelism().map_or(1, |t| t.get().min(16))
+    } else {
+        1
+    };
+    let run = |start: usize, chunk: &mut [f64]| -> Result<(), (usize, E)> {
+        for (k, row) in chunk.chunks_exact_mut(width).enumerate() {
+            f(start + k, row).map_err(|e| (start + k, e))?;
+        }
+        Ok(())
+    };
+    if threads <= 1 {
+        run(0, &mut out)?;
+        return Ok(out);
+    }
+    let per = n.div_ceil(threads);
+    let results: Vec<Result<(), (usize, E)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = out
+            .chunks_mut(per * width)
+            .enumerate()
+            .map(|(t, chunk)| {
+                let run = &run;
+                s.spawn(move || run(t * per, chunk))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| match h.join() {
+                Ok(r) => r,
+                Err(p) => std::panic::resume_unwind(p),
+            })
+            .collect()
+    });
+    for r in results {
+        r?;
+    }
+    Ok(out)
+}
+
+/// A new numpy array of `shape` holding `data` (C order); `data.len()` must match.
+pub fn new_array<'py>(
+    py: Python<'py>,
+    shape: &[usize],
+    data: Vec<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let a = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| {
+        pyo3::exceptions::PyRuntimeError::new_err(format!("internal shape error: {e}"))
+    })?;
+    Ok(a.into_pyarray(py).into_any())
+}
+
+/// A small new numpy array copied from `data` (C order).
+pub fn small_array<'py>(
+    py: Python<'py>,
+    shape: &[usize],
+    data: &[f64],
+) -> PyResult<Bound<'py, PyAny>> {
+    let arr = unsafe { PyArrayDyn::<f64>::new(py, IxDyn(shape), false) };
+    // SAFETY: the array was just created, is C-contiguous, and nobody else can see it yet.
+    unsafe { arr.as_slice_mut() }
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("internal: {e}")))?
+        .copy_from_slice(data);
+    Ok(arr.into_any())
+}
+
+/// Output shape: `inner` for a single input, `(n, *inner)` for a batch.
+pub fn out_shape(n: usize, batched: bool, inner: &[usize]) -> Vec<usize> {
+    let mut s = Vec::with_capacity(inner.len() + 1);
+    if batched {
+        s.push(n);
+    }
+    s.extend_from_slice(inner);
+    s
+}

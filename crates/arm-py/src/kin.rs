@@ -1,0 +1,768 @@
+//! Kinematics: forward kinematics, Jacobians, inverse velocity, conditioning, statics,
+//! inverse kinematics and the circle of problem 3. Every per-configuration function takes
+//! one configuration `(4,)` or a batch `(N, 4)` and returns `(...)` or `(N, ...)`.
+
+use arm_core::circle::circle_configurations as core_circle;
+use arm_core::ik::{self, Base, Branch, Elbow, IkSolution, TipTarget};
+use arm_core::jacobian as jac;
+use arm_core::{ArmModel, Circle, Jacobian, Joints, TaskJacobian, forward};
+use nalgebra::{Vector3, Vector6};
+use numpy::IntoPyArray;
+use numpy::ndarray::Array1;
+use pyo3::prelude::*;
+use pyo3::types::PyList;
+
+use crate::convert::{
+    PerRowView, Rows, View, map_rows, matrices, new_array, out_shape, per_row, rows, rows_for,
+    small_array,
+};
+use crate::errors::{bad_arg, to_py};
+use crate::model::{PyArmModel, model_or_dtu, pose_into};
+
+type Model<'a, 'py> = Option<&'a Bound<'py, PyArmModel>>;
+
+#[inline]
+fn q_of(data: &[f64], i: usize) -> Joints {
+    Joints::new(
+        data[i * 4],
+        data[i * 4 + 1],
+        data[i * 4 + 2],
+        data[i * 4 + 3],
+    )
+}
+
+/// Run an infallible per-configuration function over `(4,)` / `(N, 4)` input.
+fn per_q<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    inner: &[usize],
+    f: impl Fn(&Joints, &mut [f64]) + Sync,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = rows::<4>(q, "q")?;
+    let width: usize = inner.iter().product();
+    if !r.batched {
+        let mut buf = [0.0f64; 96];
+        f(&q_of(&r.arg.data, 0), &mut buf[..width]);
+        if inner.is_empty() {
+            return Ok(pyo3::types::PyFloat::new(py, buf[0]).into_any());
+        }
+        return small_array(py, inner, &buf[..width]);
+    }
+    let data = &r.arg.data;
+    let out = py.detach(|| {
+        map_rows(r.n, width, |i, o| {
+            f(&q_of(data, i), o);
+            Ok::<(), ()>(())
+        })
+    });
+    let out = out.unwrap_or_default();
+    new_array(py, &out_shape(r.n, true, inner), out)
+}
+
+#[inline]
+fn mat_into<const R: usize>(m: &nalgebra::SMatrix<f64, R, 4>, out: &mut [f64]) {
+    for r in 0..R {
+        for c in 0..4 {
+            out[r * 4 + c] = m[(r, c)];
+        }
+    }
+}
+
+/// All frames T00..T04 of `q` (rad): shape (5, 4, 4) or (N, 5, 4, 4), metres.
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn frames<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[5, 4, 4], |q, o| {
+        let k = forward(&m, q);
+        for (i, f) in k.frames.iter().enumerate() {
+            pose_into(f, &mut o[i * 16..i * 16 + 16]);
+        }
+    })
+}
+
+/// Stylus pose T40 (problem 1): (4, 4) or (N, 4, 4) homogeneous transform, metres.
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn stylus_pose<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[4, 4], |q, o| {
+        pose_into(&forward(&m, q).stylus(&m), o)
+    })
+}
+
+/// Camera pose T50 (problem 1): (4, 4) or (N, 4, 4), metres.
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn camera_pose<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[4, 4], |q, o| {
+        pose_into(&forward(&m, q).camera(&m), o)
+    })
+}
+
+/// Camera optical frame (OpenCV: z along the optical axis, x right, y down the image) in
+/// the base frame: (4, 4) or (N, 4, 4), metres.
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn camera_optical_pose<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[4, 4], |q, o| {
+        pose_into(&forward(&m, q).camera_optical(&m), o)
+    })
+}
+
+/// Stylus tip position in the base frame: (3,) or (N, 3), metres.
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn tip_position<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[3], |q, o| {
+        let t = forward(&m, q).stylus(&m).translation.vector;
+        o.copy_from_slice(t.as_slice());
+    })
+}
+
+/// Stylus pitch (angle of x4 above the horizontal): float or (N,), rad.
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn pitch<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[], |q, o| o[0] = forward(&m, q).pitch())
+}
+
+/// Geometric Jacobian of the stylus tip (problem 4), base frame: (6, 4) or (N, 6, 4); rows
+/// vx, vy, vz (m/s per rad/s) then wx, wy, wz.
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn jacobian_stylus<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[6, 4], |q, o| {
+        mat_into(&jac::jacobian_stylus(&m, &forward(&m, q)), o)
+    })
+}
+
+/// Geometric Jacobian of the camera origin (frame 5): (6, 4) or (N, 6, 4).
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn jacobian_camera<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[6, 4], |q, o| {
+        mat_into(&jac::jacobian_camera(&m, &forward(&m, q)), o)
+    })
+}
+
+/// Geometric Jacobian of a point fixed to the last link, `point` (3,) in frame 4, m:
+/// (6, 4) or (N, 6, 4).
+#[pyfunction]
+#[pyo3(signature = (q, point, *, model=None))]
+pub fn jacobian_point<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    point: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    let p = rows::<3>(point, "point")?;
+    if p.batched {
+        return Err(bad_arg(
+            "point",
+            "expected shape (3,): one point in frame 4, m",
+        ));
+    }
+    let pv = Vector3::from(p.row::<3>(0));
+    per_q(py, q, &[6, 4], |q, o| {
+        mat_into(&jac::jacobian_point(&forward(&m, q), &pv), o)
+    })
+}
+
+/// Task Jacobian (tip velocity rows vx, vy, vz in m/s per rad/s, then the pitch rate):
+/// (4, 4) or (N, 4, 4).
+#[pyfunction]
+#[pyo3(signature = (q, *, model=None))]
+pub fn task_jacobian<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    per_q(py, q, &[4, 4], |q, o| {
+        mat_into(&jac::task_jacobian(&m, &forward(&m, q)), o)
+    })
+}
+
+/// Joint velocities (rad/s) giving tip velocity `v` (m/s, base frame, (3,) or (N, 3)) and
+/// stylus pitch rate `pitch_rate` (rad/s, float or (N,)) at `q` (problem 5): (4,) or
+/// (N, 4). Raises `SingularError` at a singularity.
+#[pyfunction]
+#[pyo3(signature = (q, v, pitch_rate=None, *, model=None))]
+pub fn inverse_velocity<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    v: &Bound<'py, PyAny>,
+    pitch_rate: Option<&Bound<'py, PyAny>>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    let qr = rows::<4>(q, "q")?;
+    let vr = rows_for::<3>(v, "v", qr.n, qr.batched)?;
+    let pr = match pitch_rate {
+        Some(o) => per_row(o, "pitch_rate", qr.n, qr.batched)?,
+        None => crate::convert::PerRow::Scalar(0.0),
+    };
+    let data: &[f64] = &qr.arg.data;
+    let (vr, pr) = (vr.view(), pr.view());
+    let out = py.detach(|| {
+        map_rows(qr.n, 4, |i, o| {
+            let k = forward(&m, &q_of(data, i));
+            let qd = jac::inverse_velocity(&m, &k, &Vector3::from(vr.row::<3>(i)), pr.get(i))?;
+            o.copy_from_slice(qd.as_slice());
+            Ok(())
+        })
+    });
+    finish(py, out, qr.n, qr.batched, &[4])
+}
+
+fn finish<'py>(
+    py: Python<'py>,
+    out: Result<Vec<f64>, (usize, arm_core::Error)>,
+    n: usize,
+    batched: bool,
+    inner: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
+    match out {
+        Ok(v) if inner.is_empty() && !batched => Ok(pyo3::types::PyFloat::new(py, v[0]).into_any()),
+        Ok(v) => new_array(py, &out_shape(n, batched, inner), v),
+        Err((i, e)) => Err(to_py(py, e, batched.then_some(i))),
+    }
+}
+
+/// A geometric (6, 4) or task (4, 4) Jacobian input, single or batched.
+enum JacIn<'py> {
+    Geo(Rows<'py>),
+    Task(Rows<'py>),
+}
+
+fn jac_arg<'py>(j: &Bound<'py, PyAny>) -> PyResult<JacIn<'py>> {
+    let a = crate::convert::float_arg(j, "j")?;
+    let last: Vec<usize> = a.shape.iter().rev().take(2).rev().copied().collect();
+    drop(a);
+    if last == [4, 4] {
+        Ok(JacIn::Task(matrices(j, "j", 4, 4)?))
+    } else {
+        matrices(j, "j", 6, 4).map(JacIn::Geo).map_err(|_| {
+            bad_arg("j", "expected a geometric (6, 4) or task (4, 4) Jacobian, or a batch (N, 6, 4) / (N, 4, 4)")
+        })
+    }
+}
+
+fn geo_of(data: &[f64], i: usize) -> Jacobian {
+    Jacobian::from_row_slice(&data[i * 24..i * 24 + 24])
+}
+
+fn task_of(data: &[f64], i: usize) -> TaskJacobian {
+    TaskJacobian::from_row_slice(&data[i * 16..i * 16 + 16])
+}
+
+fn sv_map<'py>(
+    py: Python<'py>,
+    j: &Bound<'py, PyAny>,
+    width: usize,
+    f: impl Fn(&nalgebra::Vector4<f64>, &mut [f64]) + Sync,
+) -> PyResult<Bound<'py, PyAny>> {
+    let inner: &[usize] = if width == 1 { &[] } else { &[4] };
+    match jac_arg(j)? {
+        JacIn::Geo(r) => {
+            let d: &[f64] = &r.arg.data;
+            let out = py.detach(|| {
+                map_rows(r.n, width, |i, o| {
+                    f(&jac::singular_values(&geo_of(d, i))?, o);
+                    Ok(())
+                })
+            });
+            finish(py, out, r.n, r.batched, inner)
+        }
+        JacIn::Task(r) => {
+            let d: &[f64] = &r.arg.data;
+            let out = py.detach(|| {
+                map_rows(r.n, width, |i, o| {
+                    f(&jac::singular_values_task(&task_of(d, i))?, o);
+                    Ok(())
+                })
+            });
+            finish(py, out, r.n, r.batched, inner)
+        }
+    }
+}
+
+/// Singular values, largest first, of a (6, 4) or (4, 4) Jacobian (or a batch): (4,) or
+/// (N, 4), in the Jacobian's units.
+#[pyfunction]
+pub fn singular_values<'py>(py: Python<'py>, j: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    sv_map(py, j, 4, |s, o| o.copy_from_slice(s.as_slice()))
+}
+
+/// Condition number sigma_max / sigma_min (problem 8), inf at an exact singularity: float
+/// or (N,). It depends on the units of the Jacobian's rows (SI here; the report's figures
+/// use mm for the linear rows).
+#[pyfunction]
+pub fn condition_number<'py>(
+    py: Python<'py>,
+    j: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    sv_map(py, j, 1, |s, o| o[0] = jac::condition_from(s))
+}
+
+/// Yoshikawa manipulability, the product of the singular values: float or (N,).
+#[pyfunction]
+pub fn manipulability<'py>(py: Python<'py>, j: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    sv_map(py, j, 1, |s, o| o[0] = s.iter().product())
+}
+
+/// Static joint torques tau = J^T F (problem 9), N m: `j` (6, 4) / (N, 6, 4), `wrench`
+/// (6,) / (N, 6) as (fx, fy, fz, nx, ny, nz) in N and N m, base frame. Returns (4,) / (N, 4).
+#[pyfunction]
+pub fn static_torques<'py>(
+    py: Python<'py>,
+    j: &Bound<'py, PyAny>,
+    wrench: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = matrices(j, "j", 6, 4)?;
+    let w = rows_for::<6>(wrench, "wrench", r.n, r.batched)?;
+    let d: &[f64] = &r.arg.data;
+    let w = w.view();
+    let out = py.detach(|| {
+        map_rows(r.n, 4, |i, o| {
+            let t = jac::static_torques(&geo_of(d, i), &Vector6::from(w.row::<6>(i)));
+            o.copy_from_slice(t.as_slice());
+            Ok::<(), arm_core::Error>(())
+        })
+    });
+    finish(py, out, r.n, r.batched, &[4])
+}
+
+/// Static torques (N m) balancing a force `force` (N, base frame, default a 1 N weight
+/// (0, 0, -1)) at the stylus tip: (4,) or (N, 4).
+#[pyfunction]
+#[pyo3(signature = (q, force=None, *, model=None))]
+pub fn static_torques_tip_force<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    force: Option<&Bound<'py, PyAny>>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    let f = match force {
+        Some(o) => {
+            let r = rows::<3>(o, "force")?;
+            if r.batched {
+                return Err(bad_arg("force", "expected shape (3,), N"));
+            }
+            Vector3::from(r.row::<3>(0))
+        }
+        None => Vector3::new(0.0, 0.0, -1.0),
+    };
+    per_q(py, q, &[4], |q, o| {
+        let t = jac::static_torques_tip_force(&m, &forward(&m, q), &f);
+        o.copy_from_slice(t.as_slice());
+    })
+}
+
+// ---------------------------------------------------------------- inverse kinematics
+
+/// The name of a branch: "front_up", "front_down", "flipped_up", "flipped_down".
+pub fn branch_name(b: Branch) -> &'static str {
+    match (b.base, b.elbow) {
+        (Base::Front, Elbow::Up) => "front_up",
+        (Base::Front, Elbow::Down) => "front_down",
+        (Base::Flipped, Elbow::Up) => "flipped_up",
+        (Base::Flipped, Elbow::Down) => "flipped_down",
+    }
+}
+
+fn branch_from(name: &str) -> PyResult<Branch> {
+    Branch::ALL
+        .into_iter()
+        .find(|b| branch_name(*b) == name)
+        .ok_or_else(|| {
+            bad_arg(
+                "branch",
+                format!("unknown branch {name:?}; use \"front_up\", \"front_down\", \"flipped_up\" or \"flipped_down\""),
+            )
+        })
+}
+
+/// One closed-form inverse-kinematics solution.
+#[pyclass(frozen, name = "IkSolution", module = "armcore._armcore")]
+pub struct PyIkSolution {
+    sol: IkSolution,
+}
+
+#[pymethods]
+impl PyIkSolution {
+    /// Joint angles, shape (4,), rad.
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        small_array(py, &[4], self.sol.q.as_slice())
+    }
+    /// The branch: "front_up", "front_down", "flipped_up" or "flipped_down".
+    #[getter]
+    fn branch(&self) -> &'static str {
+        branch_name(self.sol.branch)
+    }
+    /// The stylus pitch this solution realises, rad.
+    #[getter]
+    fn pitch(&self) -> f64 {
+        self.sol.pitch
+    }
+    /// `True` when inside every joint limit.
+    #[getter]
+    fn valid(&self) -> bool {
+        self.sol.is_valid()
+    }
+    /// The first limit violation as (joint 1-based, value, min, max) in rad, or None.
+    #[getter]
+    fn violation(&self) -> Option<(usize, f64, f64, f64)> {
+        self.sol.violation.map(|v| (v.joint, v.value, v.min, v.max))
+    }
+    fn __repr__(&self) -> String {
+        let q = self.sol.q;
+        format!(
+            "IkSolution(branch={:?}, q=[{:.6}, {:.6}, {:.6}, {:.6}], pitch={:.6}, valid={})",
+            branch_name(self.sol.branch),
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+            self.sol.pitch,
+            if self.sol.is_valid() { "True" } else { "False" }
+        )
+    }
+}
+
+fn target(p: &View<'_>, pitch: &PerRowView<'_>, i: usize) -> TipTarget {
+    let [x, y, z] = p.row::<3>(i);
+    TipTarget::new(x, y, z, pitch.get(i))
+}
+
+fn sol_list<'py>(py: Python<'py>, sols: &ik::IkSolutions) -> PyResult<Bound<'py, PyList>> {
+    PyList::new(py, sols.iter().map(|s| PyIkSolution { sol: *s }))
+}
+
+/// Every closed-form IK solution (problem 2) for the tip at `position` (m, base frame) with
+/// stylus pitch `pitch` (rad). One target (3,): a list of `IkSolution`, branches in the
+/// order front_up, front_down, flipped_up, flipped_down (unreachable ones left out; raises
+/// `UnreachableError` when none reaches). A batch (N, 3): a tuple `(q, reachable, valid)`
+/// of shapes (N, 4, 4) rad, (N, 4) bool, (N, 4) bool, indexed by branch in that order
+/// (q is 0 where not reachable); never raises for an unreachable row.
+#[pyfunction]
+#[pyo3(signature = (position, pitch, *, model=None))]
+pub fn ik_all<'py>(
+    py: Python<'py>,
+    position: &Bound<'py, PyAny>,
+    pitch: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    let p = rows::<3>(position, "position")?;
+    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
+    let (n, pv, ph) = (p.n, p.view(), ph.view());
+    if !p.batched {
+        let sols = ik::ik_all(&m, &target(&pv, &ph, 0)).map_err(|e| to_py(py, e, None))?;
+        return Ok(sol_list(py, &sols)?.into_any());
+    }
+    let out = py.detach(|| {
+        map_rows(n, 24, |i, o| {
+            let t = target(&pv, &ph, i);
+            match ik::ik_all(&m, &t) {
+                Ok(sols) => {
+                    for s in &sols {
+                        let b = Branch::ALL.iter().position(|b| *b == s.branch).unwrap_or(0);
+                        o[b * 4..b * 4 + 4].copy_from_slice(s.q.as_slice());
+                        o[16 + b] = 1.0;
+                        o[20 + b] = if s.is_valid() { 1.0 } else { 0.0 };
+                    }
+                    Ok(())
+                }
+                Err(arm_core::Error::Unreachable { .. }) => Ok(()),
+                Err(e) => Err(e),
+            }
+        })
+    });
+    let buf = match out {
+        Ok(v) => v,
+        Err((i, e)) => return Err(to_py(py, e, Some(i))),
+    };
+    let mut q = Vec::with_capacity(n * 16);
+    let mut reach = Vec::with_capacity(n * 4);
+    let mut valid = Vec::with_capacity(n * 4);
+    for row in buf.chunks_exact(24) {
+        q.extend_from_slice(&row[..16]);
+        reach.extend(row[16..20].iter().map(|v| *v != 0.0));
+        valid.extend(row[20..24].iter().map(|v| *v != 0.0));
+    }
+    let qa = new_array(py, &[n, 4, 4], q)?;
+    let ra = Array1::from_vec(reach)
+        .into_shape_with_order((n, 4))
+        .map_err(internal)?
+        .into_pyarray(py);
+    let va = Array1::from_vec(valid)
+        .into_shape_with_order((n, 4))
+        .map_err(internal)?
+        .into_pyarray(py);
+    Ok((qa, ra, va).into_pyobject(py)?.into_any())
+}
+
+fn internal(e: impl core::fmt::Display) -> PyErr {
+    pyo3::exceptions::PyRuntimeError::new_err(format!("internal error: {e}"))
+}
+
+/// The solution of one branch (default "front_up", the report's) for tip `position` (m)
+/// and `pitch` (rad): (4,) or (N, 4), rad. Raises `UnreachableError`, and
+/// `JointLimitError` when `check_limits` and the solution leaves the limits (with `index`
+/// for a batch row).
+#[pyfunction]
+#[pyo3(signature = (position, pitch, branch="front_up", *, check_limits=true, model=None))]
+pub fn ik_branch<'py>(
+    py: Python<'py>,
+    position: &Bound<'py, PyAny>,
+    pitch: &Bound<'py, PyAny>,
+    branch: &str,
+    check_limits: bool,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    let b = branch_from(branch)?;
+    let p = rows::<3>(position, "position")?;
+    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
+    let (n, pv, ph) = (p.n, p.view(), ph.view());
+    let out = py.detach(|| {
+        map_rows(n, 4, |i, o| {
+            let s = ik::ik_branch(&m, &target(&pv, &ph, i), b)?;
+            let q = if check_limits { s.valid()? } else { s.q };
+            o.copy_from_slice(q.as_slice());
+            Ok(())
+        })
+    });
+    finish(py, out, p.n, p.batched, &[4])
+}
+
+/// The solution inside the limits closest to `q_ref` ((4,) or (N, 4), rad) for tip
+/// `position` (m) and `pitch` (rad): (4,) or (N, 4), rad.
+#[pyfunction]
+#[pyo3(signature = (position, pitch, q_ref, *, model=None))]
+pub fn ik_closest<'py>(
+    py: Python<'py>,
+    position: &Bound<'py, PyAny>,
+    pitch: &Bound<'py, PyAny>,
+    q_ref: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    let p = rows::<3>(position, "position")?;
+    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
+    let (n, pv, ph) = (p.n, p.view(), ph.view());
+    let qr = rows_for::<4>(q_ref, "q_ref", p.n, p.batched)?;
+    let qr = qr.view();
+    let out = py.detach(|| {
+        map_rows(n, 4, |i, o| {
+            let s = ik::ik_closest(&m, &target(&pv, &ph, i), &Joints::from(qr.row::<4>(i)))?;
+            o.copy_from_slice(s.q.as_slice());
+            Ok(())
+        })
+    });
+    finish(py, out, p.n, p.batched, &[4])
+}
+
+/// The assignment's form of problem 2: tip position `o4` ((3,), m) and only the
+/// z-component `x4z` of the stylus direction (in [-1, 1]). Both pitches with that sine are
+/// solved: a list of up to eight `IkSolution`.
+#[pyfunction]
+#[pyo3(signature = (o4, x4z, *, model=None))]
+pub fn ik_o4_x4z<'py>(
+    py: Python<'py>,
+    o4: &Bound<'py, PyAny>,
+    x4z: f64,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyList>> {
+    let m = model_or_dtu(model);
+    let p = rows::<3>(o4, "o4")?;
+    if p.batched {
+        return Err(bad_arg("o4", "expected shape (3,), m"));
+    }
+    if !(x4z.is_finite() && (-1.0..=1.0).contains(&x4z)) {
+        return Err(bad_arg(
+            "x4z",
+            format!("{x4z} is not a component of a unit vector; pass a number in [-1, 1]"),
+        ));
+    }
+    let sols =
+        ik::ik_o4_x4z(&m, &Vector3::from(p.row::<3>(0)), x4z).map_err(|e| to_py(py, e, None))?;
+    sol_list(py, &sols)
+}
+
+/// `True` where some branch reaches the tip `position` (m) with `pitch` (rad) inside the
+/// joint limits: bool or (N,) bool.
+#[pyfunction]
+#[pyo3(signature = (position, pitch, *, model=None))]
+pub fn reachable<'py>(
+    py: Python<'py>,
+    position: &Bound<'py, PyAny>,
+    pitch: &Bound<'py, PyAny>,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m = model_or_dtu(model);
+    let p = rows::<3>(position, "position")?;
+    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
+    let (n, pv, ph) = (p.n, p.view(), ph.view());
+    let out = py.detach(|| {
+        map_rows(n, 1, |i, o| {
+            o[0] = if ik::reachable(&m, &target(&pv, &ph, i)) {
+                1.0
+            } else {
+                0.0
+            };
+            Ok::<(), ()>(())
+        })
+    });
+    let v = out.unwrap_or_default();
+    if !p.batched {
+        return Ok(pyo3::types::PyBool::new(py, v[0] != 0.0)
+            .to_owned()
+            .into_any());
+    }
+    let b: Vec<bool> = v.iter().map(|x| *x != 0.0).collect();
+    Ok(Array1::from_vec(b).into_pyarray(py).into_any())
+}
+
+fn circle_from(centre: Option<&Bound<'_, PyAny>>, radius: f64) -> PyResult<Circle> {
+    let mut c = Circle::dtu();
+    if let Some(o) = centre {
+        let r = rows::<3>(o, "centre")?;
+        if r.batched {
+            return Err(bad_arg("centre", "expected shape (3,), m"));
+        }
+        c.centre = Vector3::from(r.row::<3>(0));
+    }
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(bad_arg("radius", "must be a positive number of metres"));
+    }
+    c.radius = radius;
+    Ok(c)
+}
+
+/// Problem 3: configurations at `n` angles phi_j = 2 pi j / (n - 1) around the circle
+/// p = centre + radius (0, cos phi, sin phi) (defaults: the assignment's, centre
+/// (0.15, 0, 0.12) m, radius 0.032 m), stylus pitch `pitch` (rad, 0 = horizontal), one
+/// `branch`: shape (n, 4), rad. Errors name the path point (`index`).
+#[pyfunction]
+#[pyo3(signature = (n=37, *, centre=None, radius=0.032, pitch=0.0, branch="front_up", model=None))]
+pub fn circle_configurations<'py>(
+    py: Python<'py>,
+    n: usize,
+    centre: Option<&Bound<'py, PyAny>>,
+    radius: f64,
+    pitch: f64,
+    branch: &str,
+    model: Model<'_, 'py>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let m: ArmModel = model_or_dtu(model);
+    let c = circle_from(centre, radius)?;
+    let b = branch_from(branch)?;
+    if n < 2 {
+        return Err(bad_arg("n", "at least 2 samples are needed"));
+    }
+    if !pitch.is_finite() {
+        return Err(bad_arg("pitch", "is not finite"));
+    }
+    let res = py.detach(|| {
+        let mut out = vec![Joints::zeros(); n];
+        core_circle(&m, &c, pitch, b, &mut out).map(|()| out)
+    });
+    let qs = res.map_err(|e| to_py(py, e, None))?;
+    let flat: Vec<f64> = qs.iter().flat_map(|q| q.iter().copied()).collect();
+    new_array(py, &[n, 4], flat)
+}
+
+/// The `n` circle points p(phi_j), phi_j = 2 pi j / (n - 1): shape (n, 3), m.
+#[pyfunction]
+#[pyo3(signature = (n=37, *, centre=None, radius=0.032))]
+pub fn circle_points<'py>(
+    py: Python<'py>,
+    n: usize,
+    centre: Option<&Bound<'py, PyAny>>,
+    radius: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let c = circle_from(centre, radius)?;
+    if n < 2 {
+        return Err(bad_arg("n", "at least 2 samples are needed"));
+    }
+    let flat: Vec<f64> = (0..n)
+        .flat_map(|j| {
+            let p = c.point(Circle::sample_angle(j, n));
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    new_array(py, &[n, 3], flat)
+}
+
+/// Register the functions and classes.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyIkSolution>()?;
+    m.add_function(wrap_pyfunction!(frames, m)?)?;
+    m.add_function(wrap_pyfunction!(stylus_pose, m)?)?;
+    m.add_function(wrap_pyfunction!(camera_pose, m)?)?;
+    m.add_function(wrap_pyfunction!(camera_optical_pose, m)?)?;
+    m.add_function(wrap_pyfunction!(tip_position, m)?)?;
+    m.add_function(wrap_pyfunction!(pitch, m)?)?;
+    m.add_function(wrap_pyfunction!(jacobian_stylus, m)?)?;
+    m.add_function(wrap_pyfunction!(jacobian_camera, m)?)?;
+    m.add_function(wrap_pyfunction!(jacobian_point, m)?)?;
+    m.add_function(wrap_pyfunction!(task_jacobian, m)?)?;
+    m.add_function(wrap_pyfunction!(inverse_velocity, m)?)?;
+    m.add_function(wrap_pyfunction!(singular_values, m)?)?;
+    m.add_function(wrap_pyfunction!(condition_number, m)?)?;
+    m.add_function(wrap_pyfunction!(manipulability, m)?)?;
+    m.add_function(wrap_pyfunction!(static_torques, m)?)?;
+    m.add_function(wrap_pyfunction!(static_torques_tip_force, m)?)?;
+    m.add_function(wrap_pyfunction!(ik_all, m)?)?;
+    m.add_function(wrap_pyfunction!(ik_branch, m)?)?;
+    m.add_function(wrap_pyfunction!(ik_closest, m)?)?;
+    m.add_function(wrap_pyfunction!(ik_o4_x4z, m)?)?;
+    m.add_function(wrap_pyfunction!(reachable, m)?)?;
+    m.add_function(wrap_pyfunction!(circle_configurations, m)?)?;
+    m.add_function(wrap_pyfunction!(circle_points, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,25 @@
+//! Python bindings of the arm toolkit: the native module `armcore._armcore`.
+//!
+//! Thin wrappers: each function checks and converts its numpy arguments, releases the GIL
+//! and calls the Rust crates. One configuration `(4,)` or a batch `(N, 4)` goes in, numpy
+//! arrays come out; batches run in Rust, split over the cores when long. Bad arguments
+//! raise `ValueError` naming the argument; domain errors raise one class each under
+//! `armcore.ArmError`.
+#![warn(missing_docs)]
+
+mod convert;
+mod errors;
+mod kin;
+mod model;
+
+use pyo3::prelude::*;
+
+/// The native module.
+#[pymodule]
+fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    m.add_class::<model::PyArmModel>()?;
+    kin::register(m)?;
+    Ok(())
+}
