@@ -583,6 +583,19 @@ impl<T: Transport> Arm<T> {
         Ok(())
     }
 
+    /// Read one range from every joint's servo: the protocol's fastest group read, and on
+    /// Protocol 2.0, if that one-packet read keeps failing, one read per servo (shorter
+    /// packets survive a noisy wire better).
+    fn read_group(&mut self, address: u16, len: usize, out: &mut [u8]) -> Result<(), ArmError> {
+        match self.bus.read_group(address, len, &self.ids, out, GroupRead::Auto) {
+            Err(e) if e.is_transient() && self.cal.protocol == Protocol::V2 => {
+                self.bus.read_group(address, len, &self.ids, out, GroupRead::Each)?;
+                Ok(())
+            }
+            r => Ok(r?),
+        }
+    }
+
     /// Servo positions, raw ticks (for calibration).
     ///
     /// # Errors
@@ -591,7 +604,7 @@ impl<T: Transport> Arm<T> {
         let reg = self.cal.joints[0].model.roles().present_position;
         let size = usize::from(reg.size);
         let mut buf = [0u8; 16];
-        self.bus.read_group(reg.address, size, &self.ids, &mut buf[..4 * size], GroupRead::Auto)?;
+        self.read_group(reg.address, size, &mut buf[..4 * size])?;
         Ok(core::array::from_fn(|j| reg.decode(&buf[j * size..(j + 1) * size])))
     }
 
@@ -615,7 +628,7 @@ impl<T: Transport> Arm<T> {
         let (addr, len) = model.state_block();
         let len = usize::from(len);
         let mut buf = vec![0u8; 4 * len];
-        self.bus.read_group(addr, len, &self.ids, &mut buf, GroupRead::Auto)?;
+        self.read_group(addr, len, &mut buf)?;
         self.check_alarms()?;
         let field = |j: usize, r: &crate::tables::Register| {
             let o = j * len + usize::from(r.address - addr);

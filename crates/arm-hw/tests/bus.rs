@@ -1,0 +1,152 @@
+//! The bus: scan, typed errors, retries, timeouts.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use arm_hw::bus::{Bus, BusConfig};
+use arm_hw::protocol::{CodecError, Protocol, v1};
+use arm_hw::sim::{Faults, SimTransport};
+use arm_hw::tables::Model;
+use arm_hw::transport::TransportError;
+use arm_hw::{Error, Transport};
+
+#[test]
+fn scan_finds_the_course_arm() {
+    for (protocol, model) in [(Protocol::V1, Model::Ax12a), (Protocol::V2, Model::Xl430W250)] {
+        let mut bus = Bus::new(SimTransport::course_arm(protocol), protocol);
+        let found = bus.scan(0..=10).unwrap();
+        let ids: Vec<u8> = found.iter().map(|f| f.id).collect();
+        assert_eq!(ids, [1, 2, 3, 4], "{protocol}");
+        assert!(found.iter().all(|f| f.model == Some(model) && f.baud == 1_000_000));
+    }
+    let mut bus = Bus::new(SimTransport::course_arm(Protocol::V2), Protocol::V2);
+    let pings = bus.broadcast_ping().unwrap();
+    assert_eq!(pings.iter().map(|p| p.id).collect::<Vec<_>>(), [1, 2, 3, 4]);
+}
+
+#[test]
+fn timeout_is_computed_from_the_wire() {
+    let bus = Bus::with_config(
+        SimTransport::course_arm(Protocol::V1),
+        Protocol::V1,
+        BusConfig { margin: Duration::ZERO, ..BusConfig::default() },
+    );
+    // 8 + 8 bytes at 1 Mbps = 160 us, plus one 500 us return delay.
+    assert_eq!(bus.timeout_for(8, 1, 8), Duration::from_micros(660));
+}
+
+#[test]
+fn missing_servo_is_a_timeout_after_the_retries() {
+    let mut bus = Bus::new(SimTransport::course_arm(Protocol::V1), Protocol::V1);
+    let t0 = bus.transport().now();
+    match bus.ping(9) {
+        Err(Error::Timeout { id: 9, received: 0, .. }) => {}
+        other => panic!("{other:?}"),
+    }
+    let s = bus.stats();
+    assert_eq!((s.attempts, s.timeouts, s.failed), (4, 4, 1));
+    // Bounded: four timeouts of well under 2 ms each.
+    assert!(bus.transport().now() - t0 < Duration::from_millis(8));
+}
+
+#[test]
+fn retries_recover_from_a_noisy_wire() {
+    let mut t = SimTransport::course_arm(Protocol::V2);
+    t.sim().set_faults(Faults { drop_byte: 0.01, flip_bit: 0.001, seed: 7, ..Faults::default() });
+    let mut bus = Bus::new(t, Protocol::V2);
+    let mut ok = 0;
+    for k in 0..400 {
+        let id = (k % 4) as u8 + 1;
+        match bus.read_reg(id, &arm_hw::tables::xl430::MODEL_NUMBER) {
+            Ok(v) => {
+                assert_eq!(v, 1060);
+                ok += 1;
+            }
+            Err(e) => assert!(e.is_transient(), "{e}"),
+        }
+    }
+    let s = bus.stats();
+    assert!(s.recovered > 20, "{s:?}");
+    assert!(ok >= 392, "{ok} of 400, {s:?}");
+}
+
+/// A transport that answers every request with a canned reply.
+struct Canned {
+    reply: Vec<u8>,
+    rx: VecDeque<u8>,
+    now: Duration,
+}
+
+impl Transport for Canned {
+    fn write_all(&mut self, _bytes: &[u8]) -> Result<(), TransportError> {
+        self.rx.extend(self.reply.iter().copied());
+        Ok(())
+    }
+    fn read(&mut self, buf: &mut [u8], deadline: Duration) -> Result<usize, TransportError> {
+        let mut n = 0;
+        while n < buf.len() {
+            let Some(b) = self.rx.pop_front() else { break };
+            buf[n] = b;
+            n += 1;
+        }
+        if n == 0 {
+            self.now = self.now.max(deadline);
+        }
+        Ok(n)
+    }
+    fn discard_input(&mut self) -> Result<(), TransportError> {
+        self.rx.clear();
+        Ok(())
+    }
+    fn baud(&self) -> u32 {
+        1_000_000
+    }
+    fn set_baud(&mut self, _baud: u32) -> Result<(), TransportError> {
+        Ok(())
+    }
+    fn now(&self) -> Duration {
+        self.now
+    }
+    fn sleep_until(&mut self, t: Duration) {
+        self.now = self.now.max(t);
+    }
+}
+
+fn canned(reply: Vec<u8>) -> Bus<Canned> {
+    Bus::new(Canned { reply, rx: VecDeque::new(), now: Duration::ZERO }, Protocol::V1)
+}
+
+#[test]
+fn typed_errors_for_bad_replies() {
+    let mut b = [0u8; 16];
+    // Wrong ID.
+    let n = v1::encode_status(&mut b, 5, 0, &[]).unwrap();
+    assert!(matches!(canned(b[..n].to_vec()).ping(1), Err(Error::WrongId { expected: 1, got: 5 })));
+    // Corrupted checksum.
+    let mut p = b[..n].to_vec();
+    p[2] = 1;
+    assert!(matches!(canned(p).ping(1), Err(Error::Corrupt { id: 1, error: CodecError::Checksum { .. } })));
+    // Wrong data length.
+    let n = v1::encode_status(&mut b, 1, 0, &[1, 2, 3]).unwrap();
+    let mut out = [0u8; 2];
+    assert!(matches!(canned(b[..n].to_vec()).read(1, 36, &mut out), Err(Error::BadReply { id: 1, expected: 2, got: 3 })));
+    // A servo's refusal carries its bits and is not retried.
+    let n = v1::encode_status(&mut b, 1, v1::error::RANGE, &[]).unwrap();
+    let mut bus = canned(b[..n].to_vec());
+    match bus.write(1, 24, &[3]) {
+        Err(Error::Servo { id: 1, protocol: Protocol::V1, error }) => assert_eq!(error, v1::error::RANGE),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(bus.stats().attempts, 1);
+    // Overload is an alarm beside a valid reply, not a failure.
+    let n = v1::encode_status(&mut b, 1, v1::error::OVERLOAD, &[0x00, 0x02]).unwrap();
+    let mut bus = canned(b[..n].to_vec());
+    let mut out = [0u8; 2];
+    bus.read(1, 36, &mut out).unwrap();
+    assert_eq!((out, bus.take_alarm()), ([0, 2], Some((1, v1::error::OVERLOAD))));
+    // Garbage only: a timeout.
+    let mut bus = canned(vec![0x13, 0x37, 0x00]);
+    assert!(matches!(bus.ping(1), Err(Error::Timeout { id: 1, received: 3, .. })));
+    // Bad arguments never reach the wire.
+    assert!(matches!(canned(vec![]).read(1, 300, &mut out), Err(Error::Encode(_))));
+}
