@@ -27,6 +27,10 @@ enum Command {
     Model(arm::cmd::model::ModelArgs),
     /// Write the arm model as URDF (joints, limits, inertials, stylus tip and camera frames).
     Urdf(arm::cmd::urdf::UrdfArgs),
+    /// Move the stylus tip to X Y Z (mm) with a pitch (rad), through IK and a quintic.
+    Move(arm::cmd::motion::MoveArgs),
+    /// Move the arm to its home pose (every servo at its centre).
+    Home(arm::cmd::motion::HomeArgs),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +42,8 @@ fn main() -> ExitCode {
         Command::Jacobian(a) => arm::cmd::kin::jacobian(&a),
         Command::Model(a) => arm::cmd::model::run(&a),
         Command::Urdf(a) => arm::cmd::urdf::run(&a),
+        Command::Move(a) => arm::cmd::motion::run_move_cmd(&a),
+        Command::Home(a) => arm::cmd::motion::run_home(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

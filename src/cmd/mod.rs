@@ -4,3 +4,4 @@ pub mod circle;
 pub mod kin;
 pub mod model;
 pub mod urdf;
+pub mod motion;

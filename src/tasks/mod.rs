@@ -4,3 +4,4 @@ pub mod circle;
 pub mod figures;
 pub mod run_circle;
 pub mod target;
+pub mod motion;

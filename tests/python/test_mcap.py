@@ -1,0 +1,234 @@
+"""Recordings of `arm-cli circle --record` read with the `mcap`, `mcap-ros2-support` and
+`rosbags` packages: every message decodes, stamps agree, the tree and the tip pose agree
+with arm-core, and a recording whose writer was killed can still be read."""
+
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap.records import Message, Schema, Channel
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from armcli_helper import REPO, arm_cli, evaluate, run
+
+CIRCLE_TOPICS = {
+    "/robot_description": "std_msgs/msg/String",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/joint_commands": "sensor_msgs/msg/JointState",
+    "/tip_pose": "geometry_msgs/msg/PoseStamped",
+}
+
+
+def stamp_ns(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+@pytest.fixture(scope="module")
+def circle_mcap(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "circle.mcap"
+    run("circle", "--fast", "--record", str(path))
+    return path
+
+
+def decoded(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return [
+            (channel.topic, schema.name, message, msg)
+            for schema, channel, message, msg in reader.iter_decoded_messages()
+        ]
+
+
+def test_every_message_decodes_with_consistent_stamps(circle_mcap):
+    msgs = decoded(circle_mcap)
+    seen = {}
+    for topic, schema, message, msg in msgs:
+        assert CIRCLE_TOPICS[topic] == schema
+        seen[topic] = seen.get(topic, 0) + 1
+        assert message.log_time == message.publish_time
+        header = getattr(msg, "header", None)
+        if header is not None:
+            assert stamp_ns(header) == message.log_time
+        for tf in getattr(msg, "transforms", []):
+            assert stamp_ns(tf.header) == message.log_time
+    assert set(seen) == set(CIRCLE_TOPICS)
+    # 8 s at 100 Hz, both ends: 801 cycles.
+    assert seen["/joint_states"] == 801
+    assert seen["/joint_commands"] == 801
+    assert seen["/tf"] == 801
+    assert seen["/robot_description"] == 1
+
+
+def test_summary_metadata_and_attachment(circle_mcap):
+    with open(circle_mcap, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.statistics.message_count == 4 * 801 + 2
+        header = reader.get_header()
+        assert header.profile == "ros2"
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert "arm" in meta
+        assert meta["arm"]["task"] == "circle"
+        assert "a_mm = 93.0" in meta["arm"]["model_toml"]
+        assert meta["arm"]["version"]
+        assert "protocol" in meta["arm"]["calibration"]
+        attachments = list(reader.iter_attachments())
+    urdf = [a for a in attachments if a.name == "robot_description.urdf"]
+    assert len(urdf) == 1
+    desc = [m for t, _, _, m in decoded(circle_mcap) if t == "/robot_description"][0]
+    assert urdf[0].data.decode() == desc.data
+    assert "<robot" in desc.data and 'name="joint4"' in desc.data
+
+
+def compose(tf_list):
+    """Parent/child 4x4 transforms from TransformStamped messages."""
+    out = {}
+    for tf in tf_list:
+        t, r = tf.transform.translation, tf.transform.rotation
+        x, y, z, w = r.x, r.y, r.z, r.w
+        m = np.eye(4)
+        m[:3, :3] = [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+        m[:3, 3] = [t.x, t.y, t.z]
+        out[tf.child_frame_id] = (tf.header.frame_id, m)
+    return out
+
+
+def chain(tree, frame):
+    m = np.eye(4)
+    while frame != "base_link":
+        parent, t = tree[frame]
+        m = t @ m
+        frame = parent
+    return m
+
+
+def test_tf_tree_and_tip_pose_agree_with_arm_core(circle_mcap):
+    msgs = decoded(circle_mcap)
+    static = compose([tf for t, _, _, m in msgs if t == "/tf_static" for tf in m.transforms])
+    states = {m.log_time: msg for t, _, m, msg in msgs if t == "/joint_states"}
+    tfs = {m.log_time: msg for t, _, m, msg in msgs if t == "/tf"}
+    tips = {m.log_time: msg for t, _, m, msg in msgs if t == "/tip_pose"}
+    stamps = sorted(states)[::100]
+    qs = [list(states[s].position) for s in stamps]
+    ref = evaluate(qs)
+    for s, r in zip(stamps, ref):
+        assert list(states[s].name) == ["joint1", "joint2", "joint3", "joint4"]
+        assert len(states[s].effort) == 4
+        tree = dict(static)
+        tree.update(compose(tfs[s].transforms))
+        np.testing.assert_allclose(chain(tree, "stylus_tip"), r["stylus"], atol=1e-9)
+        np.testing.assert_allclose(chain(tree, "camera"), r["camera"], atol=1e-9)
+        p = tips[s].pose.position
+        np.testing.assert_allclose([p.x, p.y, p.z], np.array(r["stylus"])[:3, 3], atol=1e-12)
+    # The measured tip goes round the circle of problem 3 (centre (150, 0, 120) mm, R 32).
+    pts = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in tips.values()])
+    radius = np.linalg.norm(pts[:, 1:] - [0.0, 0.12], axis=1)
+    assert np.all(np.abs(pts[:, 0] - 0.15) < 0.01)
+    assert np.all(np.abs(radius - 0.032) < 0.01)
+    assert np.ptp(pts[:, 1]) > 0.05
+
+
+def test_rosbags_reads_every_message(circle_mcap):
+    count = 0
+    with AnyReader([circle_mcap]) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        assert topics == CIRCLE_TOPICS
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if hasattr(msg, "header"):
+                assert stamp_ns(msg.header) == t
+            count += 1
+    assert count == 4 * 801 + 2
+
+
+def test_a_killed_recording_keeps_all_but_the_last_second(tmp_path):
+    path = tmp_path / "killed.mcap"
+    proc = subprocess.Popen(
+        [str(arm_cli()), "circle", "--record", str(path)],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        # Wait until the run is well under way (the file grows at each 1 s flush).
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if path.exists() and path.stat().st_size > 40_000:
+                break
+            time.sleep(0.05)
+        time.sleep(1.5)
+        killed_at = time.time_ns()
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    data = path.read_bytes()
+    assert len(data) > 0
+    # The summary was never written: read the file as a stream up to where it breaks.
+    schemas, channels, stamps, n = {}, {}, [], 0
+    factory = DecoderFactory()
+    decoders = {}
+    try:
+        for record in StreamReader(open(path, "rb"), skip_magic=False).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                ch = channels[record.channel_id]
+                if ch.id not in decoders:
+                    decoders[ch.id] = factory.decoder_for(ch.message_encoding, schemas[ch.schema_id])
+                msg = decoders[ch.id](record.data)
+                n += 1
+                if ch.topic == "/joint_states":
+                    stamps.append(stamp_ns(msg.header))
+    except McapError:
+        # The tail: the chunk being written when the process died (its length field is
+        # patched only when the chunk closes) or a record cut short.
+        pass
+    assert n > 100
+    # At 100 Hz, the recovered joint states cover all but about the last second.
+    span_s = (stamps[-1] - stamps[0]) / 1e9
+    assert span_s > 0.4, span_s
+    assert (killed_at - stamps[-1]) / 1e9 < 1.6
+
+
+def test_ctrl_c_stops_safely_and_closes_the_recording(tmp_path):
+    path = tmp_path / "interrupted.mcap"
+    proc = subprocess.Popen(
+        [str(arm_cli()), "circle", "--record", str(path)],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (path.exists() and path.stat().st_size > 40_000):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1, (out, err)
+    assert "Ctrl-C" in err and "STOPPED" in out
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None
+        n = summary.statistics.channel_message_counts
+        topics = {c.id: c.topic for c in summary.channels.values()}
+        by_topic = {topics[k]: v for k, v in n.items()}
+        assert 50 < by_topic["/joint_states"] < 801
+        assert sum(1 for _ in reader.iter_decoded_messages()) == summary.statistics.message_count
