@@ -195,15 +195,27 @@ pub fn coriolis_matrix(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Matri
 
 #[inline]
 fn gravity_of(model: &ArmModel, t: &ComTerms) -> Joints {
-    // g_j = dP/dq_j with P = -sum_i m_i g . pc_i, i.e. -g . sum_{i>=j} m_i z_j x (pc_i - o_j).
+    gravity_from(model, &t.z, &t.o, &t.pc)
+}
+
+/// `g_j = dP/dq_j` with `P = -sum_i m_i g . pc_i`, i.e.
+/// `-g . sum_{i>=j} m_i z_j x (pc_i - o_j)`.
+#[inline]
+fn gravity_from(
+    model: &ArmModel,
+    z: &[Vector3<f64>; 4],
+    o: &[Vector3<f64>; 4],
+    pc: &[Vector3<f64>; 4],
+) -> Joints {
     let mut g = Joints::zeros();
     let mut moment = Vector3::zeros(); // sum_{i>=j} m_i pc_i
     let mut mass = 0.0;
     for j in (0..4).rev() {
-        moment += t.pc[j] * t.mass[j];
-        mass += t.mass[j];
-        let w = moment - t.o[j] * mass;
-        g[j] = -t.z[j].dot(&w.cross(&model.gravity));
+        let m = model.links[j].mass;
+        moment += pc[j] * m;
+        mass += m;
+        let w = moment - o[j] * mass;
+        g[j] = -z[j].dot(&w.cross(&model.gravity));
     }
     g
 }
@@ -212,7 +224,18 @@ fn gravity_of(model: &ArmModel, t: &ComTerms) -> Joints {
 /// `P = -sum_i m_i gravity . pc_i`.
 #[must_use]
 pub fn gravity(model: &ArmModel, kin: &Kinematics) -> Joints {
-    gravity_of(model, &com_terms(model, kin))
+    // Only the centres of mass are needed: skip the Jacobians.
+    let mut z = [Vector3::zeros(); 4];
+    let mut o = [Vector3::zeros(); 4];
+    let mut pc = [Vector3::zeros(); 4];
+    for j in 0..4 {
+        let f = &kin.frames[j];
+        z[j] = f.rotation.matrix().column(2).into_owned();
+        o[j] = f.translation.vector;
+        let n = &kin.frames[j + 1];
+        pc[j] = n.translation.vector + n.rotation.matrix() * model.links[j].com;
+    }
+    gravity_from(model, &z, &o, &pc)
 }
 
 /// All Lagrangian terms at one state.

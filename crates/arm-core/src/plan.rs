@@ -9,16 +9,14 @@
 //! assert!(p.deviation.max > 1e-3 && p.deviation.max < 5e-3);
 //! ```
 
-use nalgebra::Vector3;
+use nalgebra::{Vector3, Vector4};
 
 use crate::circle::{Circle, circle_configurations};
 use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
 use crate::error::{Error, check_finite};
 use crate::fk::{Kinematics, forward};
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
-use crate::jacobian::{
-    Jacobian, condition_from, inverse_velocity, jacobian_stylus, singular_values,
-};
+use crate::jacobian::{Jacobian, condition_from, inverse_velocity, jacobian_stylus};
 use crate::math::sqrt;
 use crate::model::{ArmModel, Joints};
 use crate::rnea::rnea;
@@ -155,15 +153,21 @@ impl PlanConfig {
 
 /// Condition number and smallest singular value of the stylus Jacobian with its linear
 /// rows in millimetres (the report's units), so that the linear and angular rows weigh
-/// alike for this arm.
+/// alike for this arm. The singular values are the square roots of the eigenvalues of the
+/// 4x4 Gram matrix `J^T J` (a fraction of the cost of an SVD of J; exact enough for
+/// condition numbers far below 1e7).
 pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
+    check_finite(j.as_slice(), "Jacobian")?;
     let mut jm = *j;
     for c in 0..4 {
         for r in 0..3 {
             jm[(r, c)] *= 1000.0;
         }
     }
-    let s = singular_values(&jm)?;
+    let gram = jm.tr_mul(&jm);
+    let eig = gram.symmetric_eigenvalues();
+    let (lo, hi) = (eig.min().max(0.0), eig.max());
+    let s = Vector4::new(sqrt(hi), 0.0, 0.0, sqrt(lo));
     Ok((condition_from(&s), s[3]))
 }
 
