@@ -52,5 +52,6 @@ bench-build: deps-system
 test-python: deps-system venv
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -m crates/arm-py/Cargo.toml
 	$(PY) -m pytest -q -p no:cacheprovider crates/arm-py/tests
+	$(PY) -m pytest -q -p no:cacheprovider tests/python
 
 test: lint test-rust bench-build test-python
