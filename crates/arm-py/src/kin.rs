@@ -412,7 +412,7 @@ pub fn branch_name(b: Branch) -> &'static str {
     }
 }
 
-fn branch_from(name: &str) -> PyResult<Branch> {
+pub fn branch_from(name: &str) -> PyResult<Branch> {
     Branch::ALL
         .into_iter()
         .find(|b| branch_name(*b) == name)

@@ -8,9 +8,11 @@
 #![warn(missing_docs)]
 
 mod convert;
+mod dynamics;
 mod errors;
 mod kin;
 mod model;
+mod plan;
 
 use pyo3::prelude::*;
 
@@ -21,5 +23,7 @@ fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     m.add_class::<model::PyArmModel>()?;
     kin::register(m)?;
+    dynamics::register(m)?;
+    plan::register(m)?;
     Ok(())
 }

@@ -9,6 +9,7 @@ __version__: str
 __all__ = [
     "ArmError",
     "ArmModel",
+    "CirclePlan",
     "IkSolution",
     "JointLimitError",
     "NumericalError",
@@ -16,26 +17,39 @@ __all__ = [
     "UnreachableError",
     "UnsupportedModelError",
     "__version__",
+    "bias_torques",
     "camera_optical_pose",
     "camera_pose",
     "circle_configurations",
     "circle_points",
     "condition_number",
+    "coriolis_matrix",
+    "forward_dynamics",
     "frames",
+    "gravity_torques",
     "ik_all",
     "ik_branch",
     "ik_closest",
     "ik_o4_x4z",
+    "inverse_dynamics",
     "inverse_velocity",
     "jacobian_camera",
     "jacobian_point",
     "jacobian_stylus",
+    "kinetic_energy",
     "manipulability",
+    "mass_matrix",
     "pitch",
+    "plan",
+    "potential_energy",
+    "quintic",
+    "quintic_trajectory",
     "reachable",
+    "rnea",
     "singular_values",
     "static_torques",
     "static_torques_tip_force",
+    "step",
     "stylus_pose",
     "task_jacobian",
     "tip_position",
@@ -153,3 +167,85 @@ def circle_configurations(
     model: Optional[ArmModel] = None,
 ) -> _FloatArray: ...
 def circle_points(n: int = 37, *, centre: Optional[_ArrayLike] = None, radius: float = 0.032) -> _FloatArray: ...
+
+# ---- dynamics (problem 10)
+def mass_matrix(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def coriolis_matrix(q: _ArrayLike, qd: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def gravity_torques(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def inverse_dynamics(
+    q: _ArrayLike, qd: _ArrayLike, qdd: _ArrayLike, *, model: Optional[ArmModel] = None
+) -> _FloatArray: ...
+def rnea(q: _ArrayLike, qd: _ArrayLike, qdd: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def bias_torques(q: _ArrayLike, qd: _ArrayLike, *, model: Optional[ArmModel] = None) -> _FloatArray: ...
+def forward_dynamics(
+    q: _ArrayLike, qd: _ArrayLike, tau: _ArrayLike, *, model: Optional[ArmModel] = None
+) -> _FloatArray: ...
+def step(
+    q: _ArrayLike, qd: _ArrayLike, tau: _ArrayLike, dt: float, *, model: Optional[ArmModel] = None
+) -> tuple[_FloatArray, _FloatArray]: ...
+def kinetic_energy(
+    q: _ArrayLike, qd: _ArrayLike, *, model: Optional[ArmModel] = None
+) -> Union[float, _FloatArray]: ...
+def potential_energy(q: _ArrayLike, *, model: Optional[ArmModel] = None) -> Union[float, _FloatArray]: ...
+
+# ---- trajectories and the circle plan (problems 3, 6-10)
+def quintic(start: _ArrayLike, end: _ArrayLike, duration: float) -> _FloatArray: ...
+def quintic_trajectory(
+    knots: _ArrayLike, segment_time: float, t: _ArrayLike
+) -> tuple[_FloatArray, _FloatArray, _FloatArray, _FloatArray]: ...
+@final
+class CirclePlan:
+    @property
+    def configurations(self) -> _FloatArray: ...
+    @property
+    def phi(self) -> _FloatArray: ...
+    @property
+    def condition(self) -> _FloatArray: ...
+    @property
+    def tau_payload(self) -> _FloatArray: ...
+    @property
+    def tau_gravity(self) -> _FloatArray: ...
+    @property
+    def knots(self) -> _FloatArray: ...
+    @property
+    def segments(self) -> Optional[_FloatArray]: ...
+    @property
+    def t(self) -> _FloatArray: ...
+    @property
+    def q(self) -> _FloatArray: ...
+    @property
+    def qd(self) -> _FloatArray: ...
+    @property
+    def qdd(self) -> _FloatArray: ...
+    @property
+    def tip(self) -> _FloatArray: ...
+    @property
+    def deviation(self) -> _FloatArray: ...
+    @property
+    def sample_condition(self) -> _FloatArray: ...
+    @property
+    def tau(self) -> _FloatArray: ...
+    @property
+    def deviation_max(self) -> float: ...
+    @property
+    def deviation_rms(self) -> float: ...
+    @property
+    def peak_total(self) -> _FloatArray: ...
+    @property
+    def stall_ratio(self) -> float: ...
+
+def plan(
+    *,
+    centre: Optional[_ArrayLike] = None,
+    radius: Optional[float] = None,
+    pitch: Optional[float] = None,
+    branch: str = "front_up",
+    configurations: Optional[int] = None,
+    knots: Optional[int] = None,
+    segment_time: Optional[float] = None,
+    knot_speed: Optional[float] = None,
+    samples: Optional[int] = None,
+    interpolant: Literal["quintic", "joint_spline", "task_spline", "exact_circle"] = "quintic",
+    payload: Optional[float] = None,
+    model: Optional[ArmModel] = None,
+) -> CirclePlan: ...

@@ -34,8 +34,11 @@ __all__ = [
     "problem3",
     "problem4",
     "problem5",
+    "problem6",
+    "problem7",
     "problem8",
     "problem9",
+    "problem10",
     "TOLERANCES",
 ]
 
@@ -134,6 +137,26 @@ def problem9(*, model: Optional[_core.ArmModel] = None) -> np.ndarray:
     return _core.static_torques_tip_force(problem3(model=m), [0.0, 0.0, -1.0], model=m)
 
 
+def problem6(*, model: Optional[_core.ArmModel] = None) -> np.ndarray:
+    """Problem 6: the quintic segments A..D through the knots j = 0, 9, 18, 27, 36 (2 s
+    each, tip speeds 27 mm/s along the circle at the inner knots, stylus horizontal, zero
+    joint accelerations): shape (4, 4, 6) = (segment, joint, c0..c5), with
+    q(t) = c0 + c1 t + ... + c5 t^5 on each segment's local time t in [0, 2] s."""
+    return np.asarray(_core.plan(model=_model(model)).segments, dtype=float)
+
+
+def problem7(*, model: Optional[_core.ArmModel] = None) -> np.ndarray:
+    """Problem 7: the distance of the tip from the exact circle at the 100 samples of the
+    problem 6 trajectory over 0..8 s (both ends included): shape (100,), m."""
+    return np.asarray(_core.plan(model=_model(model)).deviation, dtype=float)
+
+
+def problem10(*, model: Optional[_core.ArmModel] = None) -> np.ndarray:
+    """Problem 10: the joint torques D q'' + C q' + g along the 100 samples of the
+    problem 6 trajectory: shape (100, 4), N m."""
+    return np.asarray(_core.plan(model=_model(model)).tau, dtype=float)
+
+
 # --------------------------------------------------------------------------- problem table
 
 
@@ -179,6 +202,15 @@ def _label_point(idx: Tuple[int, ...]) -> str:
     return f"point {idx[0]}"
 
 
+def _label_segment(idx: Tuple[int, ...]) -> str:
+    k, j, c = idx
+    return f"segment {'ABCD'[k] if k < 4 else k}, {_JOINTS[j]}, c{c}"
+
+
+def _label_sample(idx: Tuple[int, ...]) -> str:
+    return f"sample {idx[0]}" + (f", {_JOINTS[idx[1]]}" if len(idx) > 1 else "")
+
+
 def _all_angles(shape: Tuple[int, ...]) -> np.ndarray:
     return np.ones(shape, dtype=bool)
 
@@ -205,6 +237,9 @@ PROBLEMS: Dict[str, _Spec] = {
     "problem4_camera": _Spec("jacobian", _p4("camera"), _label_jac4, params=("phi?",),
                              hints=("mm_rows", "wv_order", "transpose")),
     "problem5": _Spec("velocity", problem5, _label_joint, hints=("degrees_rate", "sign")),
+    "problem6": _Spec("coefficient", problem6, _label_segment, hints=("reversed",)),
+    "problem7": _Spec("length", problem7, _label_sample, hints=("mm_values",)),
+    "problem10": _Spec("torque", problem10, _label_sample, hints=("sign", "n_mm", "transpose")),
     "problem8": _Spec("condition", problem8, _label_point, hints=("si_condition",)),
     "problem9": _Spec("torque", problem9, _label_rows, hints=("sign", "n_mm", "transpose")),
 }
@@ -372,6 +407,7 @@ _HINT_TEXT = {
     "n_mm": "Hint: values match if read as N mm; use N m.",
     "si_condition": "Hint: values match the condition number with the linear rows in metres; problem 8 uses millimetres.",
     "reversed": "Hint: values match with the polynomial coefficients in reverse order; give c0 first.",
+    "mm_values": "Hint: values match if read as millimetres; use metres.",
 }
 
 
@@ -418,6 +454,7 @@ def _hint_candidates(name: str, s: np.ndarray, r: np.ndarray, model: Optional[_c
         "n_mm": lambda: s / 1000.0,
         "si_condition": si_condition,
         "reversed": lambda: s[..., ::-1],
+        "mm_values": lambda: s / 1000.0,
     }
 
 
