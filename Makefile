@@ -52,6 +52,7 @@ bench-build: deps-system
 test-python: deps-system venv
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -m crates/arm-py/Cargo.toml
 	$(PY) -m pytest -q -p no:cacheprovider crates/arm-py/tests
+	cargo build --release --bin arm-cli
 	$(PY) -m pytest -q -p no:cacheprovider tests/python
 
 test: lint test-rust bench-build test-python

@@ -31,11 +31,22 @@ enum Command {
     Move(arm::cmd::motion::MoveArgs),
     /// Move the arm to its home pose (every servo at its centre).
     Home(arm::cmd::motion::HomeArgs),
+    /// Problem 11b: find the red candies with the camera and touch each (simulated arm).
+    Probe(arm::cmd::probe::ProbeArgs),
+    /// Find the servos on a bus (port or simulated), over baud rates and both protocols.
+    Scan(arm::cmd::hw::ScanArgs),
+    /// The simulated servo bus (`sim serve`: on a pseudo-terminal for any Dynamixel client).
+    Sim(arm::cmd::hw::SimArgs),
+    /// Measure the arm's calibration (`calibrate joints`).
+    Calibrate(arm::cmd::hw::CalibrateArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Scan(a) => arm::cmd::hw::scan(&a),
+        Command::Sim(a) => arm::cmd::hw::sim(&a),
+        Command::Calibrate(a) => arm::cmd::hw::calibrate(&a),
         Command::Circle(a) => arm::cmd::circle::run(&a),
         Command::Fk(a) => arm::cmd::kin::fk(&a),
         Command::Ik(a) => arm::cmd::kin::ik(&a),
@@ -44,6 +55,7 @@ fn main() -> ExitCode {
         Command::Urdf(a) => arm::cmd::urdf::run(&a),
         Command::Move(a) => arm::cmd::motion::run_move_cmd(&a),
         Command::Home(a) => arm::cmd::motion::run_home(&a),
+        Command::Probe(a) => arm::cmd::probe::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,3 +5,5 @@ pub mod kin;
 pub mod model;
 pub mod urdf;
 pub mod motion;
+pub mod hw;
+pub mod probe;

@@ -478,6 +478,29 @@ impl Arm<SerialTransport> {
     }
 }
 
+/// An arm on any transport (serial or simulated), chosen at run time.
+pub type DynArm = Arm<Box<dyn Transport + Send>>;
+
+impl DynArm {
+    /// The arm on `port` (or the calibration's port) if one is given, else the simulated
+    /// course arm in-process with the calibration's protocol. Returns whether it is
+    /// simulated, and any warnings from opening the port (e.g. the FTDI latency timer).
+    ///
+    /// # Errors
+    /// As [`Arm::open`] and [`Arm::new`].
+    pub fn open_or_simulate(cal: &Calibration, port: Option<&str>) -> Result<(Self, Vec<String>), ArmError> {
+        let (t, warnings): (Box<dyn Transport + Send>, Vec<String>) = match port.or(cal.port.as_deref()) {
+            Some(path) => {
+                let t = SerialTransport::open(path, cal.baud).map_err(Error::from)?;
+                let w = t.warnings().to_vec();
+                (Box::new(t), w)
+            }
+            None => (Box::new(SimTransport::course_arm(cal.protocol)), Vec::new()),
+        };
+        Ok((Arm::new(Bus::new(t, cal.protocol), cal.clone())?, warnings))
+    }
+}
+
 fn joint_of(ids: &[u8; 4], id: u8) -> usize {
     ids.iter().position(|&i| i == id).map_or(0, |j| j + 1)
 }

@@ -1,0 +1,169 @@
+"""ROBOTIS's own DynamixelSDK (PyPI `dynamixel-sdk`) against `arm-cli sim serve`.
+
+The simulator is served on a pseudo-terminal; the SDK opens it like a USB adapter and must
+ping, read, write, sync-write and (Protocol 2.0) sync-read the simulated arm.
+The binary is $ARM_CLI, or target/release/arm-cli (`make test` builds it first).
+"""
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+dxl = pytest.importorskip("dynamixel_sdk")
+
+REPO = Path(__file__).resolve().parents[2]
+IDS = (1, 2, 3, 4)
+
+
+def arm_cli() -> str:
+    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
+    path = os.environ.get("ARM_CLI") or str(target / "release" / "arm-cli")
+    if not Path(path).exists():
+        pytest.fail(f"{path} not found: build it with `cargo build --release --bin arm-cli` or set ARM_CLI")
+    return path
+
+
+class Server:
+    def __init__(self, protocol: int):
+        self.proc = subprocess.Popen(
+            [arm_cli(), "sim", "serve", "--protocol", str(protocol)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        line = self.proc.stdout.readline().strip()
+        if not line.startswith("/dev/"):
+            self.proc.kill()
+            pytest.fail(f"sim serve printed {line!r}, stderr: {self.proc.stderr.read()}")
+        self.path = line
+
+    def stop(self) -> str:
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            _, err = self.proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            pytest.fail("sim serve did not stop on Ctrl-C (SIGINT)")
+        assert self.proc.returncode == 0, err
+        return err
+
+
+def open_port(path: str):
+    port = dxl.PortHandler(path)
+    assert port.openPort(), f"cannot open {path}"
+    assert port.setBaudRate(1_000_000)
+    return port
+
+
+def ok(result, packet):
+    """Unpack an SDK (value, comm, error) or (comm, error) result; fail on a comm error."""
+    *value, comm, error = result
+    assert comm == dxl.COMM_SUCCESS, packet.getTxRxResult(comm)
+    return (value[0] if value else None), error
+
+
+@pytest.fixture
+def v1_server():
+    s = Server(1)
+    yield s
+    s.stop()
+
+
+@pytest.fixture
+def v2_server():
+    s = Server(2)
+    yield s
+    s.stop()
+
+
+def test_protocol1_ax12a_arm(v1_server):
+    port = open_port(v1_server.path)
+    ph = dxl.PacketHandler(1.0)
+    for i in IDS:
+        model, err = ok(ph.ping(port, i), ph)
+        assert (model, err) == (12, 0)
+    # No servo 9.
+    _, comm, _ = ph.ping(port, 9)
+    assert comm != dxl.COMM_SUCCESS
+    # Read: the AX-12A's Return Delay Time default is 250 (500 us), the centre is 512.
+    assert ok(ph.read1ByteTxRx(port, 2, 5), ph) == (250, 0)
+    pos, _ = ok(ph.read2ByteTxRx(port, 1, 36), ph)
+    assert abs(pos - 512) <= 3
+    # Writes: the course template (compliance margins 0 and slopes 32, 2 bytes at 26 and 27).
+    for i in IDS:
+        assert ok(ph.writeTxRx(port, i, 26, 2, [0, 0]), ph)[1] == 0
+        assert ok(ph.writeTxRx(port, i, 27, 2, [0, 32]), ph)[1] == 0
+        assert ok(ph.write2ByteTxRx(port, i, 32, 100), ph)[1] == 0
+        assert ok(ph.write1ByteTxRx(port, i, 24, 1), ph)[1] == 0
+    assert ok(ph.readTxRx(port, 3, 26, 4), ph)[0] == [0, 0, 32, 32]
+    # A read-only register: the servo's range error bit.
+    _, err = ok(ph.write2ByteTxRx(port, 1, 36, 100), ph)
+    assert err & 0x08
+    # Sync write of goal positions; the servos move there.
+    goals = {1: 600, 2: 450, 3: 530, 4: 500}
+    sw = dxl.GroupSyncWrite(port, ph, 30, 2)
+    for i, g in goals.items():
+        assert sw.addParam(i, [dxl.DXL_LOBYTE(g), dxl.DXL_HIBYTE(g)])
+    assert sw.txPacket() == dxl.COMM_SUCCESS
+    for i, g in goals.items():
+        assert ok(ph.read2ByteTxRx(port, i, 30), ph)[0] == g
+    deadline = time.time() + 5
+    while time.time() < deadline:
+        at = [ok(ph.read2ByteTxRx(port, i, 36), ph)[0] for i in IDS]
+        if all(abs(a - goals[i]) <= 6 for a, i in zip(at, IDS)):
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"servos did not reach {goals}: at {at}")
+    port.closePort()
+
+
+def test_protocol2_xl430_arm(v2_server):
+    port = open_port(v2_server.path)
+    ph = dxl.PacketHandler(2.0)
+    for i in IDS:
+        model, err = ok(ph.ping(port, i), ph)
+        assert (model, err) == (1060, 0)
+    found, comm = ph.broadcastPing(port)
+    assert comm == dxl.COMM_SUCCESS
+    assert sorted(found) == list(IDS)
+    pos, _ = ok(ph.read4ByteTxRx(port, 1, 132), ph)
+    assert abs(pos - 2048) <= 5
+    # Torque on, then the EEPROM is locked: access error (7).
+    for i in IDS:
+        assert ok(ph.write1ByteTxRx(port, i, 64, 1), ph)[1] == 0
+    _, err = ok(ph.write1ByteTxRx(port, 1, 9, 10), ph)
+    assert err & 0x7F == 7
+    # Sync write goals, sync read positions.
+    goals = {1: 2300, 2: 1900, 3: 2100, 4: 2000}
+    sw = dxl.GroupSyncWrite(port, ph, 116, 4)
+    for i, g in goals.items():
+        assert sw.addParam(i, list(g.to_bytes(4, "little")))
+    assert sw.txPacket() == dxl.COMM_SUCCESS
+    sr = dxl.GroupSyncRead(port, ph, 132, 4)
+    for i in IDS:
+        assert sr.addParam(i)
+    deadline = time.time() + 5
+    while time.time() < deadline:
+        assert sr.txRxPacket() == dxl.COMM_SUCCESS
+        assert all(sr.isAvailable(i, 132, 4) for i in IDS)
+        at = {i: sr.getData(i, 132, 4) for i in IDS}
+        if all(abs(at[i] - goals[i]) <= 10 for i in IDS):
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"servos did not reach {goals}: at {at}")
+    # The SDK sends this write without byte stuffing (FF FF FD in the data); the simulator
+    # accepts it, stores the value, and warns.
+    for i in IDS:
+        assert ok(ph.write1ByteTxRx(port, i, 64, 0), ph)[1] == 0
+    assert ok(ph.write4ByteTxRx(port, 1, 20, 0xFFFDFFFF), ph)[1] == 0
+    assert ok(ph.read4ByteTxRx(port, 1, 20), ph)[0] == 0xFFFDFFFF
+    port.closePort()
+    err = v2_server.stop()
+    assert "without byte stuffing" in err
+    v2_server.stop = lambda: ""
