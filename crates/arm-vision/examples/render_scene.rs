@@ -38,7 +38,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     for c in &scene.candies {
-        println!("truth {} ({:.1}, {:.1}) mm", c.colour.name(), c.centre.x * 1e3, c.centre.y * 1e3);
+        println!(
+            "truth {} ({:.1}, {:.1}) mm",
+            c.colour.name(),
+            c.centre.x * 1e3,
+            c.centre.y * 1e3
+        );
     }
     Ok(())
 }

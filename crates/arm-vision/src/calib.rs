@@ -27,7 +27,10 @@ pub struct Calibration {
 ///
 /// # Errors
 /// [`Error::EmptyImage`]-like errors of the image, OpenCV errors.
-pub fn find_corners(image: &ImageView<'_>, board: &Checkerboard) -> Result<Option<Vec<Point2<f64>>>> {
+pub fn find_corners(
+    image: &ImageView<'_>,
+    board: &Checkerboard,
+) -> Result<Option<Vec<Point2<f64>>>> {
     check_board(board)?;
     let gray = image.to_gray_mat()?;
     #[allow(clippy::cast_possible_wrap, reason = "checked small in check_board")]
@@ -139,7 +142,10 @@ pub fn calibrate_corners(
         });
     };
     let n = (board.cols * board.rows) as usize;
-    #[allow(clippy::cast_possible_truncation, reason = "board sizes in metres fit f32")]
+    #[allow(
+        clippy::cast_possible_truncation,
+        reason = "board sizes in metres fit f32"
+    )]
     let obj_one: Vector<Point3f> = board
         .object_points()
         .iter()
@@ -150,12 +156,19 @@ pub fn calibrate_corners(
     for (i, v) in views.iter().enumerate() {
         if v.len() != n || v.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
             return Err(Error::Calibration {
-                reason: format!("view {i} has {} corners (or non-finite ones), the board has {n}", v.len()),
+                reason: format!(
+                    "view {i} has {} corners (or non-finite ones), the board has {n}",
+                    v.len()
+                ),
             });
         }
         obj.push(obj_one.clone());
         #[allow(clippy::cast_possible_truncation, reason = "pixel coordinates fit f32")]
-        img.push(v.iter().map(|p| Point2f::new(p.x as f32, p.y as f32)).collect());
+        img.push(
+            v.iter()
+                .map(|p| Point2f::new(p.x as f32, p.y as f32))
+                .collect(),
+        );
     }
     let mut k = Mat::default();
     let mut dist = Mat::default();
@@ -180,7 +193,11 @@ pub fn calibrate_corners(
     let mut d = [0.0; 5];
     let dflat = dist.reshape(1, 1)?;
     for (i, slot) in d.iter_mut().enumerate() {
-        #[allow(clippy::cast_possible_truncation, clippy::cast_possible_wrap, reason = "i < 5")]
+        #[allow(
+            clippy::cast_possible_truncation,
+            clippy::cast_possible_wrap,
+            reason = "i < 5"
+        )]
         let ii = i as i32;
         if ii < dflat.cols() {
             *slot = *dflat.at_2d::<f64>(0, ii)?;

@@ -415,8 +415,12 @@ pub fn triangulate(intr: &Intrinsics, views: &[(Pose, Point2<f64>)]) -> Result<T
     // The smallest eigenvalue of A measures how well the rays pin the point down: it is
     // ~0 when all rays are parallel (the same direction seen from anywhere).
     let eig = a.symmetric_eigen();
-    let min_eig = eig.eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
-    if !(min_eig > 1e-6) {
+    let min_eig = eig
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    if min_eig.is_nan() || min_eig <= 1e-6 {
         return Err(Error::Triangulation {
             views: views.len(),
             reason: "the viewing rays are (nearly) parallel: move the camera between views",
@@ -460,12 +464,12 @@ pub fn look_at(eye: Point3<f64>, target: Point3<f64>, up: Vector3<f64>) -> Resul
         })
     };
     let z = target - eye;
-    if !(z.norm() > 1e-12) {
+    if z.norm().is_nan() || z.norm() <= 1e-12 {
         return bad("eye and target must differ");
     }
     let z = z.normalize();
     let x = z.cross(&up);
-    if !(x.norm() > 1e-9) {
+    if x.norm().is_nan() || x.norm() <= 1e-9 {
         return bad("up must not be parallel to the viewing direction");
     }
     let x = x.normalize();

@@ -49,9 +49,12 @@ impl Source {
 }
 
 fn is_image(p: &Path) -> bool {
-    p.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg" | "bmp" | "tif" | "tiff"))
+    p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+        matches!(
+            e.to_ascii_lowercase().as_str(),
+            "png" | "jpg" | "jpeg" | "bmp" | "tif" | "tiff"
+        )
+    })
 }
 
 /// An open source of frames.
@@ -67,7 +70,9 @@ enum Inner {
 
 impl std::fmt::Debug for Capture {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Capture").field("source", &self.name).finish()
+        f.debug_struct("Capture")
+            .field("source", &self.name)
+            .finish()
     }
 }
 

@@ -63,26 +63,27 @@ impl Default for DetectorParams {
 }
 
 impl DetectorParams {
-    /// Default red detector: H 0..4 and the wrap-around band 170..180, S >= 150, V >= 40.
+    /// Default red detector: H 0..4 and the wrap-around band 170..180, S >= 150, V >= 25;
+    /// opening 5 px, closing 7 px; blobs of 300..40000 px^2.
     ///
-    /// The report's band (H 0..10, S, V >= 145; [`DetectorParams::report`]) also takes
-    /// orange (H 6..9 on real Skittles) and misses dark reds (V 40..90 under room light);
-    /// pink sits at H 160..170 with S < 150.
+    /// The report's band (H 0..10, S and V >= 145; [`DetectorParams::report`]) also takes
+    /// orange (H 6..9 on real Skittles under room light) and misses dark reds (V 25..90
+    /// there); pink sits at H 160..170 with S < 150, brown at H 8..12.
     #[must_use]
     pub fn red() -> Self {
         DetectorParams {
             bands: vec![
                 HsvRange {
-                    lower: [0, 150, 40],
+                    lower: [0, 150, 25],
                     upper: [4, 255, 255],
                 },
                 HsvRange {
-                    lower: [170, 150, 40],
+                    lower: [170, 150, 25],
                     upper: [180, 255, 255],
                 },
             ],
             open_px: 5,
-            close_px: 5,
+            close_px: 7,
             min_area_px: 300.0,
             max_area_px: 40_000.0,
             min_circularity: 0.2,
@@ -391,45 +392,65 @@ fn split(s: &Shape, frac: f64) -> Result<Option<Vec<Shape>>> {
     let mut dist = Mat::default();
     imgproc::distance_transform(&roi, &mut dist, imgproc::DIST_L2, 3, cvcore::CV_32F)?;
     let mut max = 0.0;
-    cvcore::min_max_loc(
-        &dist,
-        None,
-        Some(&mut max),
-        None,
-        None,
-        &cvcore::no_array(),
-    )?;
-    let mut core = Mat::default();
-    imgproc::threshold(&dist, &mut core, frac * max, 255.0, imgproc::THRESH_BINARY)?;
-    let mut core8 = Mat::default();
-    core.convert_to(&mut core8, cvcore::CV_8U, 1.0, 0.0)?;
-    let mut labels = Mat::default();
-    let mut stats = Mat::default();
-    let mut cents = Mat::default();
-    let n = imgproc::connected_components_with_stats(
-        &core8,
-        &mut labels,
-        &mut stats,
-        &mut cents,
-        8,
-        cvcore::CV_32S,
-    )?;
-    // Ignore crumbs of core (a few pixels on a ragged edge): a real core of a candy that
-    // touches another one is a disc of radius ~ (1 - frac) * max.
-    let min_core = (std::f64::consts::PI * ((1.0 - frac) * max).powi(2) * 0.15).max(4.0);
-    let mut seeds: Vec<(f64, f64)> = Vec::new();
-    for i in 1..n {
-        let area = f64::from(*stats.at_2d::<i32>(i, imgproc::CC_STAT_AREA)?);
-        if area >= min_core {
-            seeds.push((*cents.at_2d::<f64>(i, 0)?, *cents.at_2d::<f64>(i, 1)?));
+    cvcore::min_max_loc(&dist, None, Some(&mut max), None, None, &cvcore::no_array())?;
+    // Raise the core threshold until the region falls apart: candies that overlap in an
+    // oblique view have a wide neck and separate only at higher fractions. A single
+    // (elliptic) candy keeps one core at every fraction.
+    let mut found: Option<(Mat, Vec<i32>)> = None;
+    let mut f = frac;
+    while f < 0.86 {
+        let mut core = Mat::default();
+        imgproc::threshold(&dist, &mut core, f * max, 255.0, imgproc::THRESH_BINARY)?;
+        let mut core8 = Mat::default();
+        core.convert_to(&mut core8, cvcore::CV_8U, 1.0, 0.0)?;
+        let mut labels = Mat::default();
+        let mut stats = Mat::default();
+        let mut cents = Mat::default();
+        let n = imgproc::connected_components_with_stats(
+            &core8,
+            &mut labels,
+            &mut stats,
+            &mut cents,
+            8,
+            cvcore::CV_32S,
+        )?;
+        // Ignore crumbs of core (a few pixels on a ragged edge): a real core of a candy
+        // that touches another one is a disc of radius ~ (1 - f) * max.
+        let keep = if f > frac { 0.3 } else { 0.1 };
+        let min_core = (std::f64::consts::PI * ((1.0 - f) * max).powi(2) * keep).max(4.0);
+        let mut ids = Vec::new();
+        for i in 1..n {
+            let area = f64::from(*stats.at_2d::<i32>(i, imgproc::CC_STAT_AREA)?);
+            if area >= min_core {
+                ids.push(i);
+            }
         }
+        if ids.len() >= 2 {
+            found = Some((labels, ids));
+            break;
+        }
+        f += 0.1;
     }
-    if seeds.len() < 2 {
+    let Some((labels, ids)) = found else {
         return Ok(None);
+    };
+    // Each pixel of the region goes to the nearest core (distance to the core's pixels,
+    // so the cut runs along the neck between candies).
+    let mut to_core: Vec<Mat> = Vec::with_capacity(ids.len());
+    for &id in &ids {
+        let mut not_core = Mat::default();
+        cvcore::compare(
+            &labels,
+            &Scalar::all(f64::from(id)),
+            &mut not_core,
+            cvcore::CMP_NE,
+        )?;
+        let mut d = Mat::default();
+        imgproc::distance_transform(&not_core, &mut d, imgproc::DIST_L2, 3, cvcore::CV_32F)?;
+        to_core.push(d);
     }
-    // Each pixel of the region goes to the nearest core centre.
-    let mut parts: Vec<Mat> = Vec::with_capacity(seeds.len());
-    for _ in &seeds {
+    let mut parts: Vec<Mat> = Vec::with_capacity(ids.len());
+    for _ in &ids {
         parts.push(Mat::new_rows_cols_with_default(
             h,
             w,
@@ -443,19 +464,21 @@ fn split(s: &Shape, frac: f64) -> Result<Option<Vec<Shape>>> {
             if v == 0 {
                 continue;
             }
-            #[allow(clippy::cast_precision_loss, reason = "ROI sizes are small")]
-            let (fx, fy) = (x as f64, f64::from(y));
+            #[allow(
+                clippy::cast_possible_truncation,
+                clippy::cast_possible_wrap,
+                reason = "x < w <= i32::MAX"
+            )]
+            let xi = x as i32;
             let mut best = 0;
-            let mut best_d = f64::INFINITY;
-            for (k, (sx, sy)) in seeds.iter().enumerate() {
-                let d = (fx - sx).powi(2) + (fy - sy).powi(2);
-                if d < best_d {
-                    best_d = d;
+            let mut best_d = f32::INFINITY;
+            for (k, d) in to_core.iter().enumerate() {
+                let dk = *d.at_2d::<f32>(y, xi)?;
+                if dk < best_d {
+                    best_d = dk;
                     best = k;
                 }
             }
-            #[allow(clippy::cast_possible_truncation, clippy::cast_possible_wrap, reason = "x < w <= i32::MAX")]
-            let xi = x as i32;
             *parts[best].at_2d_mut::<u8>(y, xi)? = 255;
         }
     }
@@ -477,13 +500,99 @@ fn split(s: &Shape, frac: f64) -> Result<Option<Vec<Shape>>> {
     Ok(Some(out))
 }
 
+/// Splits a region that is still not convex after [`split`] into `round(area /
+/// single_area)` strips of equal area across its long axis (candies in a row whose cores
+/// do not separate, e.g. when a logo or highlight bites into one of them).
+fn split_by_area(s: &Shape, single_area: f64) -> Result<Option<Vec<Shape>>> {
+    let ratio = s.area / single_area;
+    if !(1.6..=8.0).contains(&ratio) {
+        return Ok(None);
+    }
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "2..=8"
+    )]
+    let k = ratio.round() as usize;
+    let pad = 2;
+    let r = s.bbox;
+    let (w, h) = (r.width + 2 * pad, r.height + 2 * pad);
+    let mut roi = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
+    let mut one = Vector::<Vector<Point>>::new();
+    one.push(s.contour.clone());
+    imgproc::draw_contours(
+        &mut roi,
+        &one,
+        0,
+        Scalar::all(255.0),
+        imgproc::FILLED,
+        imgproc::LINE_8,
+        &cvcore::no_array(),
+        i32::MAX,
+        Point::new(pad - r.x, pad - r.y),
+    )?;
+    let mo = imgproc::moments(&roi, true)?;
+    if mo.m00 <= 0.0 {
+        return Ok(None);
+    }
+    let (cx, cy) = (mo.m10 / mo.m00, mo.m01 / mo.m00);
+    let theta = 0.5 * (2.0 * mo.mu11).atan2(mo.mu20 - mo.mu02);
+    let (ax, ay) = (theta.cos(), theta.sin());
+    let mut proj: Vec<(f64, i32, i32)> = Vec::new();
+    for y in 0..h {
+        let row = roi.at_row::<u8>(y)?;
+        for (x, &v) in row.iter().enumerate() {
+            if v != 0 {
+                #[allow(
+                    clippy::cast_possible_truncation,
+                    clippy::cast_possible_wrap,
+                    reason = "x < w"
+                )]
+                let xi = x as i32;
+                let t = (f64::from(xi) - cx) * ax + (f64::from(y) - cy) * ay;
+                proj.push((t, xi, y));
+            }
+        }
+    }
+    proj.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = proj.len();
+    let mut parts = Vec::with_capacity(k);
+    for _ in 0..k {
+        parts.push(Mat::new_rows_cols_with_default(
+            h,
+            w,
+            cvcore::CV_8UC1,
+            Scalar::all(0.0),
+        )?);
+    }
+    for (i, (_, x, y)) in proj.iter().enumerate() {
+        let part = (i * k / n).min(k - 1);
+        *parts[part].at_2d_mut::<u8>(*y, *x)? = 255;
+    }
+    let mut out = Vec::with_capacity(k);
+    for p in &parts {
+        let mut best: Option<Shape> = None;
+        for c in contours_of(p, Point::new(r.x - pad, r.y - pad))? {
+            let sh = shape(c)?;
+            if best.as_ref().is_none_or(|b| sh.area > b.area) {
+                best = Some(sh);
+            }
+        }
+        if let Some(b) = best {
+            out.push(b);
+        }
+    }
+    Ok(Some(out))
+}
+
 fn mean_colour(bgr: &Mat, s: &Shape, format: PixelFormat) -> Result<[f64; 3]> {
     let full = Rect::new(0, 0, bgr.cols(), bgr.rows());
     let r = s.bbox & full;
     if r.width <= 0 || r.height <= 0 {
         return Ok([0.0; 3]);
     }
-    let mut m = Mat::new_rows_cols_with_default(r.height, r.width, cvcore::CV_8UC1, Scalar::all(0.0))?;
+    let mut m =
+        Mat::new_rows_cols_with_default(r.height, r.width, cvcore::CV_8UC1, Scalar::all(0.0))?;
     let mut one = Vector::<Vector<Point>>::new();
     one.push(s.contour.clone());
     imgproc::draw_contours(
@@ -518,21 +627,62 @@ fn run(
     let contours = contours_of(&mask, Point::new(0, 0))?;
     let mut kept: Vec<(Shape, u32)> = Vec::new();
     let mut rejected: Vec<Vector<Point>> = Vec::new();
+    let mut shapes = Vec::with_capacity(contours.len());
     for c in contours {
         let s = shape(c)?;
         if s.area < params.min_area_px {
             if want_debug {
                 rejected.push(s.contour);
             }
-            continue;
-        }
-        let parts = if params.split_below_convexity > 0.0 && s.convexity < params.split_below_convexity
-        {
-            split(&s, params.split_core_fraction)?
         } else {
-            None
-        };
-        let group: Vec<Shape> = parts.unwrap_or_else(|| vec![s]);
+            shapes.push(s);
+        }
+    }
+    // The typical area of one candy in this image: the median of the convex blobs.
+    let mut single: Vec<f64> = shapes
+        .iter()
+        .filter(|s| s.convexity >= params.split_below_convexity)
+        .map(|s| s.area)
+        .collect();
+    single.sort_by(f64::total_cmp);
+    let single_area = single.get(single.len() / 2).copied();
+    for s in shapes {
+        // Split, then split the parts that are still not convex (a pair left inside a
+        // cluster), three rounds at most.
+        let mut group: Vec<Shape> = vec![s];
+        if params.split_below_convexity > 0.0 {
+            for _ in 0..3 {
+                let mut next = Vec::with_capacity(group.len());
+                let mut changed = false;
+                for p in group {
+                    if p.convexity < params.split_below_convexity {
+                        if let Some(parts) = split(&p, params.split_core_fraction)? {
+                            next.extend(parts);
+                            changed = true;
+                            continue;
+                        }
+                    }
+                    next.push(p);
+                }
+                group = next;
+                if !changed {
+                    break;
+                }
+            }
+            if let Some(single) = single_area {
+                let mut next = Vec::with_capacity(group.len());
+                for p in group {
+                    if p.convexity < params.split_below_convexity {
+                        if let Some(parts) = split_by_area(&p, single)? {
+                            next.extend(parts);
+                            continue;
+                        }
+                    }
+                    next.push(p);
+                }
+                group = next;
+            }
+        }
         #[allow(clippy::cast_possible_truncation, reason = "a handful of parts")]
         let n = group.len() as u32;
         for p in group {
@@ -597,7 +747,10 @@ fn run(
         )?;
         for (i, b) in blobs.iter().enumerate() {
             #[allow(clippy::cast_possible_truncation, reason = "pixel coordinates")]
-            let c = Point::new(b.centroid_px.x.round() as i32, b.centroid_px.y.round() as i32);
+            let c = Point::new(
+                b.centroid_px.x.round() as i32,
+                b.centroid_px.y.round() as i32,
+            );
             imgproc::circle(&mut d, c, 3, Scalar::all(255.0), -1, imgproc::LINE_8, 0)?;
             imgproc::put_text(
                 &mut d,

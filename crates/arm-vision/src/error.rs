@@ -32,7 +32,9 @@ pub enum Error {
         len: usize,
     },
     /// An OpenCV image with a channel count or depth the function cannot take.
-    #[error("expected an 8-bit image with {expected} channels, got {got} channels (OpenCV type {cv_type}): convert it to 8-bit BGR first")]
+    #[error(
+        "expected an 8-bit image with {expected} channels, got {got} channels (OpenCV type {cv_type}): convert it to 8-bit BGR first"
+    )]
     BadChannels {
         /// Channels expected.
         expected: i32,
@@ -42,7 +44,9 @@ pub enum Error {
         cv_type: i32,
     },
     /// The image does not have the size the camera model says.
-    #[error("image is {width}x{height} px but the camera model is {expected_width}x{expected_height} px: use the intrinsics of this camera and resolution")]
+    #[error(
+        "image is {width}x{height} px but the camera model is {expected_width}x{expected_height} px: use the intrinsics of this camera and resolution"
+    )]
     SizeMismatch {
         /// Image width, px.
         width: usize,
@@ -64,7 +68,9 @@ pub enum Error {
         hint: &'static str,
     },
     /// The viewing ray runs parallel to the table plane and never meets it.
-    #[error("the viewing ray of pixel ({u:.1}, {v:.1}) runs parallel to the table plane z = {plane_z_m} m: tilt the camera towards the table")]
+    #[error(
+        "the viewing ray of pixel ({u:.1}, {v:.1}) runs parallel to the table plane z = {plane_z_m} m: tilt the camera towards the table"
+    )]
     RayParallel {
         /// Pixel column.
         u: f64,
@@ -74,7 +80,9 @@ pub enum Error {
         plane_z_m: f64,
     },
     /// The viewing ray points away from the table plane (it meets it behind the camera).
-    #[error("the viewing ray of pixel ({u:.1}, {v:.1}) points away from the table plane z = {plane_z_m} m: the camera must look at the table")]
+    #[error(
+        "the viewing ray of pixel ({u:.1}, {v:.1}) points away from the table plane z = {plane_z_m} m: the camera must look at the table"
+    )]
     RayAway {
         /// Pixel column.
         u: f64,
@@ -84,7 +92,9 @@ pub enum Error {
         plane_z_m: f64,
     },
     /// A point lies behind the camera and cannot be projected.
-    #[error("point at depth {depth_m} m is behind or on the camera plane: only points in front of the camera project")]
+    #[error(
+        "point at depth {depth_m} m is behind or on the camera plane: only points in front of the camera project"
+    )]
     BehindCamera {
         /// Depth along the optical axis, m.
         depth_m: f64,
@@ -104,7 +114,9 @@ pub enum Error {
         reason: String,
     },
     /// No camera could be opened.
-    #[error("no camera at {device}: check that it is plugged in (ls /dev/video*), that you may read it (group video), or pass image files instead")]
+    #[error(
+        "no camera at {device}: check that it is plugged in (ls /dev/video*), that you may read it (group video), or pass image files instead"
+    )]
     NoCamera {
         /// The device asked for.
         device: String,

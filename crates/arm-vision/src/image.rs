@@ -142,7 +142,7 @@ impl<'a> ImageView<'a> {
     }
 
     /// A BGR copy as an OpenCV matrix (converted from RGB or grey when needed).
-    pub(crate) fn to_bgr_mat(&self) -> Result<Mat> {
+    pub(crate) fn to_bgr_mat(self) -> Result<Mat> {
         self.with_mat(|m| {
             let mut out = Mat::default();
             match self.format {
@@ -159,7 +159,7 @@ impl<'a> ImageView<'a> {
     }
 
     /// A grey copy as an OpenCV matrix.
-    pub(crate) fn to_gray_mat(&self) -> Result<Mat> {
+    pub(crate) fn to_gray_mat(self) -> Result<Mat> {
         self.with_mat(|m| {
             let mut out = Mat::default();
             match self.format {

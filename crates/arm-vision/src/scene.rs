@@ -378,15 +378,11 @@ fn draw(cfg: &SceneConfig, candies: &[Candy], rng: &mut StdRng) -> Result<Image>
     let b = cfg.candy_height_m / 2.0;
 
     // Light: a point source 30-50 cm above the middle of the view, off to one side.
-    let centre = crate::camera::pixels_to_plane(
-        intr,
-        cam,
-        &[Point2::new(intr.cx, intr.cy)],
-        cfg.table_z,
-    )
-    .ok()
-    .and_then(|v| v.first().copied())
-    .unwrap_or(Point3::new(o.x, o.y, cfg.table_z));
+    let centre =
+        crate::camera::pixels_to_plane(intr, cam, &[Point2::new(intr.cx, intr.cy)], cfg.table_z)
+            .ok()
+            .and_then(|v| v.first().copied())
+            .unwrap_or(Point3::new(o.x, o.y, cfg.table_z));
     let light = centre
         + Vector3::new(
             rng.random_range(-0.15..0.15),
@@ -428,7 +424,11 @@ fn draw(cfg: &SceneConfig, candies: &[Candy], rng: &mut StdRng) -> Result<Image>
             // Partly behind the camera: search the whole image.
             Err(_) => (0.0, w as f64, 0.0, h as f64),
         };
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "clamped to the image")]
+        #[allow(
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss,
+            reason = "clamped to the image"
+        )]
         let clampi = |v: f64, hi: usize| -> usize { v.clamp(0.0, hi as f64) as usize };
         for y in clampi(y0, h)..clampi(y1, h) {
             for x in clampi(x0, w)..clampi(x1, w) {
@@ -436,7 +436,10 @@ fn draw(cfg: &SceneConfig, candies: &[Candy], rng: &mut StdRng) -> Result<Image>
                 if let Some(t) = hit_spheroid(&o, &rays[i], &c.centre, a, b) {
                     if t < depth[i] {
                         depth[i] = t;
-                        #[allow(clippy::cast_possible_truncation, reason = "at most a few hundred candies")]
+                        #[allow(
+                            clippy::cast_possible_truncation,
+                            reason = "at most a few hundred candies"
+                        )]
                         let kk = k as u16;
                         which[i] = kk;
                     }
@@ -461,7 +464,10 @@ fn draw(cfg: &SceneConfig, candies: &[Candy], rng: &mut StdRng) -> Result<Image>
             let g = gain(&p);
             let base = c.colour.albedo_rgb();
             let s = (ambient + diffuse * lambert) * g;
-            ([base[0] * s + spec, base[1] * s + spec, base[2] * s + spec], 1.0)
+            (
+                [base[0] * s + spec, base[1] * s + spec, base[2] * s + spec],
+                1.0,
+            )
         } else if d.z < 0.0 {
             let t = (cfg.table_z - o.z) / d.z;
             let p = o + d * t;
@@ -503,7 +509,11 @@ fn finish(
     blur_sigma: f64,
     rng: &mut StdRng,
 ) -> Result<Image> {
-    #[allow(clippy::cast_possible_truncation, clippy::cast_possible_wrap, reason = "validated sizes < 2^15")]
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_possible_wrap,
+        reason = "validated sizes < 2^15"
+    )]
     let (wi, hi) = (w as i32, h as i32);
     let flat = Mat::from_slice(&buf)?;
     let mut img = flat.reshape(3, hi)?.try_clone()?;
@@ -519,7 +529,8 @@ fn finish(
         )?;
     }
     if noise_sigma > 0.0 {
-        let mut noise = Mat::new_rows_cols_with_default(hi, wi, cvcore::CV_32FC3, Scalar::all(0.0))?;
+        let mut noise =
+            Mat::new_rows_cols_with_default(hi, wi, cvcore::CV_32FC3, Scalar::all(0.0))?;
         let mut cvrng = cvcore::RNG::new(rng.random::<u64>() | 1)?;
         cvrng.fill(
             &mut noise,

@@ -1,0 +1,9 @@
+//! arm-vision's integration tests (one binary): detection cases, camera geometry,
+//! calibration, capture, the 200-scene statistics and the real photos.
+
+mod calibration;
+mod common;
+mod detection;
+mod geometry;
+mod photos;
+mod statistics;

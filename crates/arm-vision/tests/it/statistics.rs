@@ -1,0 +1,57 @@
+//! The figures of issue 5 over 200 random scenes from typical poses (fixed seeds).
+
+use arm_vision::detect::{DetectorParams, detect};
+use arm_vision::scene::{SceneConfig, render_scene};
+
+use crate::common::{Score, median, score, typical_pose};
+
+fn run(seeds: std::ops::Range<u64>) -> Score {
+    let mut total = Score::default();
+    for seed in seeds {
+        let mut cfg = SceneConfig::new(seed, typical_pose(seed ^ 0x5eed));
+        // Keep whole candies in view: a candy cut by the border has a biased centroid.
+        cfg.margin_px = 80.0;
+        cfg.touching_red_pairs = usize::from(seed % 4 == 0);
+        cfg.blur_sigma_px = if seed % 3 == 0 { 1.0 } else { 0.0 };
+        let scene = render_scene(&cfg).unwrap();
+        let blobs = detect(&scene.image.view().unwrap(), &DetectorParams::default()).unwrap();
+        let sc = score(
+            &cfg.intrinsics,
+            &cfg.camera,
+            cfg.table_z,
+            &scene.candies,
+            &blobs,
+        );
+        if sc.found < sc.reds || sc.false_positives > 0 || sc.errors_mm.iter().any(|e| *e > 1.5) {
+            eprintln!("seed {seed}: {sc:?}");
+        }
+        total.add(&sc);
+    }
+    total
+}
+
+#[test]
+fn two_hundred_scenes_meet_the_figures() {
+    // Two threads: the machine has two cores and each scene is independent.
+    let (a, b) = std::thread::scope(|s| {
+        let h = s.spawn(|| run(1000..1100));
+        let b = run(1100..1200);
+        (h.join().unwrap(), b)
+    });
+    let mut t = a;
+    t.add(&b);
+    assert!(t.reds >= 400, "{} reds in 200 scenes", t.reds);
+    let recall = t.found as f64 / t.reds as f64;
+    let fp = t.false_positives as f64 / t.detections.max(1) as f64;
+    let mut errs = t.errors_mm.clone();
+    let med = median(&mut errs);
+    let max = errs.last().copied().unwrap_or(f64::NAN);
+    eprintln!(
+        "200 scenes: {} red, recall {:.4}, false positives {} of {} ({:.4}), error median {med:.3} mm, max {max:.3} mm",
+        t.reds, recall, t.false_positives, t.detections, fp
+    );
+    assert!(recall >= 0.99, "recall {recall}");
+    assert!(fp <= 0.01, "false positive rate {fp}");
+    assert!(med <= 1.0, "median error {med} mm");
+    assert!(max <= 3.0, "max error {max} mm");
+}
