@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use arm_core::Joints;
+use arm_hw::Transport;
 use arm_hw::arm::{Arm, Calibration};
 use arm_hw::bus::Bus;
 use arm_hw::calibrate;
@@ -17,7 +18,6 @@ use arm_hw::sim::pty::{PtyServer, ServeEvent};
 use arm_hw::sim::{Faults, Mount, ServoBus, SimTransport};
 use arm_hw::tables::Model;
 use arm_hw::transport::SerialTransport;
-use arm_hw::Transport;
 
 /// A protocol on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -213,24 +213,35 @@ pub fn scan(args: &ScanArgs) -> Result<()> {
             Box::new(t)
         }
         (None, Some(p)) => Box::new(SimTransport::course_arm(p.into())),
-        (None, None) => bail!("say where to scan: --port DEV (e.g. /dev/ttyUSB0), or --sim 1 / --sim 2 for the simulated arm"),
+        (None, None) => bail!(
+            "say where to scan: --port DEV (e.g. /dev/ttyUSB0), or --sim 1 / --sim 2 for the simulated arm"
+        ),
     };
     let mut total = 0;
     for &baud in &args.baud {
-        transport.set_baud(baud).with_context(|| format!("setting {baud} baud"))?;
+        transport
+            .set_baud(baud)
+            .with_context(|| format!("setting {baud} baud"))?;
         for &p in protocols {
             let mut bus = Bus::new(transport, p);
             let found = bus.scan(0..=args.max_id)?;
             for f in &found {
-                let model = f.model.map_or_else(|| "unknown model".to_owned(), |m| m.name().to_owned());
-                println!("{}  {:>7} bps  ID {:>3}  {model} (model number {})", f.protocol, f.baud, f.id, f.model_number);
+                let model = f
+                    .model
+                    .map_or_else(|| "unknown model".to_owned(), |m| m.name().to_owned());
+                println!(
+                    "{}  {:>7} bps  ID {:>3}  {model} (model number {})",
+                    f.protocol, f.baud, f.id, f.model_number
+                );
             }
             total += found.len();
             transport = bus.into_transport();
         }
     }
     if total == 0 {
-        eprintln!("no servo answered; check power (12 V), the cable, the baud rate (--baud 57600,1000000) and the protocol");
+        eprintln!(
+            "no servo answered; check power (12 V), the cable, the baud rate (--baud 57600,1000000) and the protocol"
+        );
     }
     Ok(())
 }
@@ -240,7 +251,11 @@ pub fn scan(args: &ScanArgs) -> Result<()> {
 pub fn mis_mount(model: Model) -> Mount {
     let c = f64::from(model.centre_ticks());
     let k = f64::from(model.position_range_ticks().1 + 1) / 1024.0;
-    Mount { centre_ticks: [c + 31.0 * k, c - 17.0 * k, c + 44.0 * k, c - 9.0 * k], directions: [1.0, -1.0, -1.0, 1.0], ..Mount::course(model) }
+    Mount {
+        centre_ticks: [c + 31.0 * k, c - 17.0 * k, c + 44.0 * k, c - 9.0 * k],
+        directions: [1.0, -1.0, -1.0, 1.0],
+        ..Mount::course(model)
+    }
 }
 
 fn model_of(p: Protocol) -> Model {
@@ -263,7 +278,11 @@ pub fn sim(args: &SimArgs) -> Result<()> {
 fn serve(args: &ServeArgs) -> Result<()> {
     let protocol: Protocol = args.protocol.into();
     let model = model_of(protocol);
-    let mut bus = if args.mis_mounted { ServoBus::arm(protocol, mis_mount(model)) } else { ServoBus::course_arm(protocol) };
+    let mut bus = if args.mis_mounted {
+        ServoBus::arm(protocol, mis_mount(model))
+    } else {
+        ServoBus::course_arm(protocol)
+    };
     bus.set_faults(args.faults.faults()?);
     let mut server = PtyServer::open(bus)?;
     println!("{}", server.path());
@@ -275,12 +294,14 @@ fn serve(args: &ServeArgs) -> Result<()> {
     );
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
-    ctrlc::set_handler(move || s.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
-    let stats = server.run(&stop, |e| match e {
-        ServeEvent::UnstuffedPacket => eprintln!(
-            "warning: a client sent a Protocol 2.0 packet without byte stuffing (ROBOTIS's Python SDK 4.1.0 does this); accepted, but data containing FF FF FD may be misread by real servos"
-        ),
-        _ => {}
+    ctrlc::set_handler(move || s.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let stats = server.run(&stop, |e| {
+        if e == ServeEvent::UnstuffedPacket {
+            eprintln!(
+                "warning: a client sent a Protocol 2.0 packet without byte stuffing (ROBOTIS's Python SDK 4.1.0 does this); accepted, but data containing FF FF FD may be misread by real servos"
+            );
+        }
     })?;
     eprintln!(
         "stopped: {} packets, {} replies, {} corrupt, {} unstuffed",
@@ -322,13 +343,23 @@ fn calibrate_joints(args: &JointsArgs) -> Result<()> {
     let poses = calibrate::poses();
     let cal = if args.sim {
         let model = base.joints[0].model;
-        let mount = if args.mis_mounted { mis_mount(model) } else { Mount::course(model) };
+        let mount = if args.mis_mounted {
+            mis_mount(model)
+        } else {
+            Mount::course(model)
+        };
         let sim = ServoBus::arm(base.protocol, mount);
-        let mut arm = Arm::new(Bus::new(SimTransport::new(sim, base.baud), base.protocol), base.clone())?;
+        let mut arm = Arm::new(
+            Bus::new(SimTransport::new(sim, base.baud), base.protocol),
+            base.clone(),
+        )?;
         arm.torque_off()?;
         let mut readings = [[0i32; 4]; 2];
         for (k, p) in poses.iter().enumerate() {
-            eprintln!("pose {}: {} (simulated: moved by hand)", p.name, p.instruction);
+            eprintln!(
+                "pose {}: {} (simulated: moved by hand)",
+                p.name, p.instruction
+            );
             arm.sim().move_by_hand(&p.q);
             readings[k] = arm.raw_positions()?;
             eprintln!("  servo readings {:?}", readings[k]);
@@ -353,7 +384,9 @@ fn calibrate_joints(args: &JointsArgs) -> Result<()> {
         calibrate::solve(&base, &readings, sweep)?
     } else {
         let Some(port) = args.port.as_deref().or(base.port.as_deref()) else {
-            bail!("say where the arm is: --port DEV (e.g. /dev/ttyUSB0), or --sim for the simulated arm");
+            bail!(
+                "say where the arm is: --port DEV (e.g. /dev/ttyUSB0), or --sim for the simulated arm"
+            );
         };
         let t = SerialTransport::open(port, base.baud)?;
         for w in t.warnings() {
@@ -361,17 +394,26 @@ fn calibrate_joints(args: &JointsArgs) -> Result<()> {
         }
         let mut arm = Arm::new(Bus::new(t, base.protocol), base.clone())?;
         arm.torque_off()?;
-        eprintln!("torque is off: the arm can be moved by hand (hold it, it will not hold itself).");
+        eprintln!(
+            "torque is off: the arm can be moved by hand (hold it, it will not hold itself)."
+        );
         let mut readings = [[0i32; 4]; 2];
         for (k, p) in poses.iter().enumerate() {
-            wait_enter(&format!("Pose {} of {}: {}", k + 1, poses.len(), p.instruction))?;
+            wait_enter(&format!(
+                "Pose {} of {}: {}",
+                k + 1,
+                poses.len(),
+                p.instruction
+            ))?;
             readings[k] = arm.raw_positions()?;
             eprintln!("  servo readings {:?}", readings[k]);
         }
         let sweep = if args.no_sweep {
             None
         } else {
-            eprintln!("Now move each joint slowly through its whole safe range (clear of the table and the arm itself). Press Enter when done.");
+            eprintln!(
+                "Now move each joint slowly through its whole safe range (clear of the table and the arm itself). Press Enter when done."
+            );
             let done = Arc::new(AtomicBool::new(false));
             let d = done.clone();
             std::thread::spawn(move || {
@@ -397,7 +439,16 @@ fn calibrate_joints(args: &JointsArgs) -> Result<()> {
     };
     println!("joint  id  centre_ticks  q_centre  direction  min      max");
     for (j, c) in cal.joints.iter().enumerate() {
-        println!("{:>5}  {:>2}  {:>12.1}  {:>8.4}  {:>9}  {:>7.4}  {:>7.4}", j + 1, c.id, c.centre_ticks, c.q_centre, c.direction, c.min, c.max);
+        println!(
+            "{:>5}  {:>2}  {:>12.1}  {:>8.4}  {:>9}  {:>7.4}  {:>7.4}",
+            j + 1,
+            c.id,
+            c.centre_ticks,
+            c.q_centre,
+            c.direction,
+            c.min,
+            c.max
+        );
     }
     cal.save(&args.out)?;
     println!("wrote {}", args.out.display());

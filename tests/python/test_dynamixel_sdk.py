@@ -5,6 +5,7 @@ ping, read, write, sync-write and (Protocol 2.0) sync-read the simulated arm.
 The binary is $ARM_CLI, or target/release/arm-cli (`make test` builds it first).
 """
 
+import importlib.metadata
 import os
 import signal
 import subprocess
@@ -165,5 +166,7 @@ def test_protocol2_xl430_arm(v2_server):
     assert ok(ph.read4ByteTxRx(port, 1, 20), ph)[0] == 0xFFFDFFFF
     port.closePort()
     err = v2_server.stop()
-    assert "without byte stuffing" in err
+    if importlib.metadata.version("dynamixel-sdk") == "4.1.0":
+        # 4.1.0's txPacket drops addStuffing's result.
+        assert "without byte stuffing" in err, err
     v2_server.stop = lambda: ""

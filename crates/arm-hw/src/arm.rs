@@ -36,7 +36,9 @@ pub enum ArmError {
     #[error(transparent)]
     Bus(#[from] Error),
     /// A servo of the calibration does not answer.
-    #[error("joint {joint}: servo ID {id} does not answer ({source}); check its cable, power, ID and the baud rate (try `arm-cli scan`)")]
+    #[error(
+        "joint {joint}: servo ID {id} does not answer ({source}); check its cable, power, ID and the baud rate (try `arm-cli scan`)"
+    )]
     MissingServo {
         /// Joint, 1-based.
         joint: usize,
@@ -58,7 +60,9 @@ pub enum ArmError {
         found: u16,
     },
     /// A servo reports a hardware error (overload, overheating, voltage).
-    #[error("joint {joint}: servo ID {id} reports {description}; remove the load or let it cool, then clear it (X-series: reboot; AX-12A: torque on again)")]
+    #[error(
+        "joint {joint}: servo ID {id} reports {description}; remove the load or let it cool, then clear it (X-series: reboot; AX-12A: torque on again)"
+    )]
     ServoAlarm {
         /// Joint, 1-based.
         joint: usize,
@@ -84,7 +88,9 @@ pub enum ArmError {
         at_time: Option<f64>,
     },
     /// A trajectory faster than a joint's speed limit; nothing was sent.
-    #[error("joint {joint} would move at {speed:.3} rad/s at t = {at_time:.3} s, above its limit {max:.3} rad/s; slow the trajectory down; nothing was sent")]
+    #[error(
+        "joint {joint} would move at {speed:.3} rad/s at t = {at_time:.3} s, above its limit {max:.3} rad/s; slow the trajectory down; nothing was sent"
+    )]
     SpeedLimit {
         /// Joint, 1-based.
         joint: usize,
@@ -96,7 +102,9 @@ pub enum ArmError {
         at_time: f64,
     },
     /// The trajectory starts too far from where the arm is.
-    #[error("joint {joint} is {distance:.3} rad from the trajectory's start; move there first (Arm::move_to)")]
+    #[error(
+        "joint {joint} is {distance:.3} rad from the trajectory's start; move there first (Arm::move_to)"
+    )]
     StartTooFar {
         /// Joint, 1-based.
         joint: usize,
@@ -193,7 +201,12 @@ impl Calibration {
             max: limits[j].max,
             max_speed: DEFAULT_MAX_SPEED,
         });
-        Calibration { port: None, protocol, baud: 1_000_000, joints }
+        Calibration {
+            port: None,
+            protocol,
+            baud: 1_000_000,
+            joints,
+        }
     }
 
     /// Parse TOML.
@@ -201,7 +214,9 @@ impl Calibration {
     /// # Errors
     /// [`ArmError::Calibration`] with the parser's message, or a failed validation.
     pub fn from_toml(text: &str) -> Result<Self, ArmError> {
-        let c: Calibration = toml::from_str(text).map_err(|e| ArmError::Calibration { reason: e.to_string() })?;
+        let c: Calibration = toml::from_str(text).map_err(|e| ArmError::Calibration {
+            reason: e.to_string(),
+        })?;
         c.validate()?;
         Ok(c)
     }
@@ -211,7 +226,9 @@ impl Calibration {
     /// # Errors
     /// [`ArmError::Calibration`] if it cannot be serialized.
     pub fn to_toml(&self) -> Result<String, ArmError> {
-        toml::to_string_pretty(self).map_err(|e| ArmError::Calibration { reason: e.to_string() })
+        toml::to_string_pretty(self).map_err(|e| ArmError::Calibration {
+            reason: e.to_string(),
+        })
     }
 
     /// Read and validate a calibration file.
@@ -219,8 +236,14 @@ impl Calibration {
     /// # Errors
     /// [`ArmError::File`], [`ArmError::Calibration`].
     pub fn load(path: &Path) -> Result<Self, ArmError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ArmError::File { path: path.display().to_string(), reason: e.to_string() })?;
-        Self::from_toml(&text).map_err(|e| ArmError::File { path: path.display().to_string(), reason: e.to_string() })
+        let text = std::fs::read_to_string(path).map_err(|e| ArmError::File {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::from_toml(&text).map_err(|e| ArmError::File {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })
     }
 
     /// Write the calibration file.
@@ -229,7 +252,10 @@ impl Calibration {
     /// [`ArmError::File`].
     pub fn save(&self, path: &Path) -> Result<(), ArmError> {
         let text = self.to_toml()?;
-        std::fs::write(path, text).map_err(|e| ArmError::File { path: path.display().to_string(), reason: e.to_string() })
+        std::fs::write(path, text).map_err(|e| ArmError::File {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })
     }
 
     /// Check that the calibration makes sense.
@@ -241,7 +267,12 @@ impl Calibration {
         for (j, c) in self.joints.iter().enumerate() {
             let n = j + 1;
             if c.model.protocol() != self.protocol {
-                return bad(format!("joint {n}: the {} speaks {}, the calibration says {}", c.model, c.model.protocol(), self.protocol));
+                return bad(format!(
+                    "joint {n}: the {} speaks {}, the calibration says {}",
+                    c.model,
+                    c.model.protocol(),
+                    self.protocol
+                ));
             }
             if c.id > 252 {
                 return bad(format!("joint {n}: servo ID {} is not 0..=252", c.id));
@@ -250,11 +281,18 @@ impl Calibration {
                 return bad(format!("joint {n}: servo ID {} is used twice", c.id));
             }
             if c.direction != 1 && c.direction != -1 {
-                return bad(format!("joint {n}: direction must be 1 or -1, not {}", c.direction));
+                return bad(format!(
+                    "joint {n}: direction must be 1 or -1, not {}",
+                    c.direction
+                ));
             }
-            let finite = [c.centre_ticks, c.q_centre, c.min, c.max, c.max_speed].iter().all(|v| v.is_finite());
+            let finite = [c.centre_ticks, c.q_centre, c.min, c.max, c.max_speed]
+                .iter()
+                .all(|v| v.is_finite());
             if !finite || c.min >= c.max || c.max_speed <= 0.0 {
-                return bad(format!("joint {n}: need finite values, min < max and max_speed > 0"));
+                return bad(format!(
+                    "joint {n}: need finite values, min < max and max_speed > 0"
+                ));
             }
             let (lo, hi) = c.model.position_range_ticks();
             for q in [c.min, c.max] {
@@ -294,10 +332,18 @@ impl Calibration {
         for j in 0..4 {
             let c = &self.joints[j];
             if !q[j].is_finite() {
-                return Err(ArmError::NotFinite { what: format!("joint {} command", j + 1) });
+                return Err(ArmError::NotFinite {
+                    what: format!("joint {} command", j + 1),
+                });
             }
             if q[j] < c.min || q[j] > c.max {
-                return Err(ArmError::JointLimit { joint: j + 1, value: q[j], min: c.min, max: c.max, at_time });
+                return Err(ArmError::JointLimit {
+                    joint: j + 1,
+                    value: q[j],
+                    min: c.min,
+                    max: c.max,
+                    at_time,
+                });
             }
         }
         Ok(())
@@ -436,7 +482,7 @@ pub struct FollowError {
     #[source]
     pub error: ArmError,
     /// The report up to the failure.
-    pub report: FollowReport,
+    pub report: Box<FollowReport>,
 }
 
 /// The arm: four servos on one bus, with a calibration.
@@ -455,7 +501,10 @@ impl Arm<SimTransport> {
     /// # Errors
     /// As [`Arm::new`] (not expected for the built-in arm).
     pub fn simulated(protocol: Protocol) -> Result<Self, ArmError> {
-        Arm::new(Bus::new(SimTransport::course_arm(protocol), protocol), Calibration::course(protocol))
+        Arm::new(
+            Bus::new(SimTransport::course_arm(protocol), protocol),
+            Calibration::course(protocol),
+        )
     }
 
     /// The simulator behind the arm.
@@ -470,9 +519,12 @@ impl Arm<SerialTransport> {
     /// # Errors
     /// [`ArmError::Calibration`] if there is no port; transport errors; as [`Arm::new`].
     pub fn open(cal: &Calibration, port: Option<&str>) -> Result<Self, ArmError> {
-        let path = port.or(cal.port.as_deref()).ok_or_else(|| ArmError::Calibration {
-            reason: "no serial port: pass --port DEV or set `port` in the calibration file".to_owned(),
-        })?;
+        let path = port
+            .or(cal.port.as_deref())
+            .ok_or_else(|| ArmError::Calibration {
+                reason: "no serial port: pass --port DEV or set `port` in the calibration file"
+                    .to_owned(),
+            })?;
         let t = SerialTransport::open(path, cal.baud).map_err(Error::from)?;
         Arm::new(Bus::new(t, cal.protocol), cal.clone())
     }
@@ -488,15 +540,19 @@ impl DynArm {
     ///
     /// # Errors
     /// As [`Arm::open`] and [`Arm::new`].
-    pub fn open_or_simulate(cal: &Calibration, port: Option<&str>) -> Result<(Self, Vec<String>), ArmError> {
-        let (t, warnings): (Box<dyn Transport + Send>, Vec<String>) = match port.or(cal.port.as_deref()) {
-            Some(path) => {
-                let t = SerialTransport::open(path, cal.baud).map_err(Error::from)?;
-                let w = t.warnings().to_vec();
-                (Box::new(t), w)
-            }
-            None => (Box::new(SimTransport::course_arm(cal.protocol)), Vec::new()),
-        };
+    pub fn open_or_simulate(
+        cal: &Calibration,
+        port: Option<&str>,
+    ) -> Result<(Self, Vec<String>), ArmError> {
+        let (t, warnings): (Box<dyn Transport + Send>, Vec<String>) =
+            match port.or(cal.port.as_deref()) {
+                Some(path) => {
+                    let t = SerialTransport::open(path, cal.baud).map_err(Error::from)?;
+                    let w = t.warnings().to_vec();
+                    (Box::new(t), w)
+                }
+                None => (Box::new(SimTransport::course_arm(cal.protocol)), Vec::new()),
+            };
         Ok((Arm::new(Bus::new(t, cal.protocol), cal.clone())?, warnings))
     }
 }
@@ -519,16 +575,30 @@ impl<T: Transport> Arm<T> {
         }
         let ids = cal.ids();
         for (j, c) in cal.joints.iter().enumerate() {
-            let ping = bus.ping(c.id).map_err(|source| ArmError::MissingServo { joint: j + 1, id: c.id, source })?;
+            let ping = bus.ping(c.id).map_err(|source| ArmError::MissingServo {
+                joint: j + 1,
+                id: c.id,
+                source,
+            })?;
             let found = match ping.model_number {
                 Some(m) => m,
                 None => bus.read_reg(c.id, &c.model.roles().model_number)? as u16,
             };
             if found != c.model.model_number() {
-                return Err(ArmError::WrongModel { joint: j + 1, id: c.id, expected: c.model, found });
+                return Err(ArmError::WrongModel {
+                    joint: j + 1,
+                    id: c.id,
+                    expected: c.model,
+                    found,
+                });
             }
         }
-        let mut arm = Arm { bus, cal, ids, last_goal: None };
+        let mut arm = Arm {
+            bus,
+            cal,
+            ids,
+            last_goal: None,
+        };
         arm.check_alarms()?;
         Ok(arm)
     }
@@ -568,16 +638,26 @@ impl<T: Transport> Arm<T> {
     /// # Errors
     /// [`ArmError::ServoAlarm`].
     pub fn check_alarms(&mut self) -> Result<(), ArmError> {
-        let Some((id, bits)) = self.bus.take_alarm() else { return Ok(()) };
+        let Some((id, bits)) = self.bus.take_alarm() else {
+            return Ok(());
+        };
         let joint = joint_of(&self.ids, id);
         let (bits, description) = match self.cal.protocol {
             Protocol::V1 => (bits, describe_servo_error(Protocol::V1, bits)),
             Protocol::V2 => {
-                let hw = self.bus.read_reg(id, &xl430::HARDWARE_ERROR_STATUS).unwrap_or(0) as u8;
+                let hw = self
+                    .bus
+                    .read_reg(id, &xl430::HARDWARE_ERROR_STATUS)
+                    .unwrap_or(0) as u8;
                 (hw, describe_hw_error(hw))
             }
         };
-        Err(ArmError::ServoAlarm { joint, id, bits, description })
+        Err(ArmError::ServoAlarm {
+            joint,
+            id,
+            bits,
+            description,
+        })
     }
 
     /// Clear servo alarms: reboot X-series servos, re-enable the torque of AX-12A ones
@@ -610,9 +690,13 @@ impl<T: Transport> Arm<T> {
     /// Protocol 2.0, if that one-packet read keeps failing, one read per servo (shorter
     /// packets survive a noisy wire better).
     fn read_group(&mut self, address: u16, len: usize, out: &mut [u8]) -> Result<(), ArmError> {
-        match self.bus.read_group(address, len, &self.ids, out, GroupRead::Auto) {
+        match self
+            .bus
+            .read_group(address, len, &self.ids, out, GroupRead::Auto)
+        {
             Err(e) if e.is_transient() && self.cal.protocol == Protocol::V2 => {
-                self.bus.read_group(address, len, &self.ids, out, GroupRead::Each)?;
+                self.bus
+                    .read_group(address, len, &self.ids, out, GroupRead::Each)?;
                 Ok(())
             }
             r => Ok(r?),
@@ -628,7 +712,9 @@ impl<T: Transport> Arm<T> {
         let size = usize::from(reg.size);
         let mut buf = [0u8; 16];
         self.read_group(reg.address, size, &mut buf[..4 * size])?;
-        Ok(core::array::from_fn(|j| reg.decode(&buf[j * size..(j + 1) * size])))
+        Ok(core::array::from_fn(|j| {
+            reg.decode(&buf[j * size..(j + 1) * size])
+        }))
     }
 
     /// Joint angles, rad.
@@ -657,10 +743,18 @@ impl<T: Transport> Arm<T> {
             let o = j * len + usize::from(r.address - addr);
             r.decode(&buf[o..o + usize::from(r.size)])
         };
-        let mut s = ArmState { q: Joints::zeros(), qd: Joints::zeros(), load: Joints::zeros(), temperature_c: [0.0; 4], voltage_v: [0.0; 4] };
+        let mut s = ArmState {
+            q: Joints::zeros(),
+            qd: Joints::zeros(),
+            load: Joints::zeros(),
+            temperature_c: [0.0; 4],
+            voltage_v: [0.0; 4],
+        };
         for j in 0..4 {
             let dir = f64::from(self.cal.joints[j].direction);
-            s.q[j] = self.cal.angle(j, f64::from(field(j, &roles.present_position)));
+            s.q[j] = self
+                .cal
+                .angle(j, f64::from(field(j, &roles.present_position)));
             s.qd[j] = dir * model.speed_rad_s(field(j, &roles.present_speed));
             s.load[j] = dir * model.load_fraction(field(j, &roles.present_load));
             s.temperature_c[j] = f64::from(field(j, &roles.present_temperature));
@@ -678,13 +772,18 @@ impl<T: Transport> Arm<T> {
         for j in 0..4 {
             let c = self.cal.joints[j];
             let roles = c.model.roles();
-            self.bus.write_reg(c.id, &roles.speed_limit, c.model.speed_limit_raw(c.max_speed))?;
+            self.bus.write_reg(
+                c.id,
+                &roles.speed_limit,
+                c.model.speed_limit_raw(c.max_speed),
+            )?;
         }
         // Goal = present, so that nothing jumps (clamped into the limits).
         let q = Joints::from_fn(|j, _| q[j].clamp(self.cal.joints[j].min, self.cal.joints[j].max));
         self.send_goals(&q)?;
         for c in self.cal.joints {
-            self.bus.write_reg(c.id, &c.model.roles().torque_enable, 1)?;
+            self.bus
+                .write_reg(c.id, &c.model.roles().torque_enable, 1)?;
         }
         Ok(())
     }
@@ -715,7 +814,8 @@ impl<T: Transport> Arm<T> {
             let t = self.cal.ticks(j, q[j]).round() as i32;
             data[j * size..(j + 1) * size].copy_from_slice(&reg.encode(t)[..size]);
         }
-        self.bus.sync_write(reg.address, size, &self.ids, &data[..4 * size])?;
+        self.bus
+            .sync_write(reg.address, size, &self.ids, &data[..4 * size])?;
         self.last_goal = Some(*q);
         Ok(())
     }
@@ -743,7 +843,11 @@ impl<T: Transport> Arm<T> {
             }
             OnError::Hold => {
                 if let Ok(raw) = self.raw_positions() {
-                    let q = Joints::from_fn(|j, _| self.cal.angle(j, f64::from(raw[j])).clamp(self.cal.joints[j].min, self.cal.joints[j].max));
+                    let q = Joints::from_fn(|j, _| {
+                        self.cal
+                            .angle(j, f64::from(raw[j]))
+                            .clamp(self.cal.joints[j].min, self.cal.joints[j].max)
+                    });
                     let _ = self.send_goals(&q);
                 }
             }
@@ -755,12 +859,23 @@ impl<T: Transport> Arm<T> {
     /// # Errors
     /// [`ArmError::Options`], [`ArmError::JointLimit`], [`ArmError::SpeedLimit`],
     /// [`ArmError::NotFinite`].
-    pub fn plan(&self, mut trajectory: impl FnMut(f64) -> Joints, opts: &FollowOptions) -> Result<Vec<Joints>, ArmError> {
+    pub fn plan(
+        &self,
+        mut trajectory: impl FnMut(f64) -> Joints,
+        opts: &FollowOptions,
+    ) -> Result<Vec<Joints>, ArmError> {
         if !(opts.rate_hz.is_finite() && opts.rate_hz > 0.0 && opts.rate_hz <= 10_000.0) {
-            return Err(ArmError::Options { reason: "rate_hz must be in (0, 10000]" });
+            return Err(ArmError::Options {
+                reason: "rate_hz must be in (0, 10000]",
+            });
         }
-        if !(opts.duration_s.is_finite() && opts.duration_s >= 0.0 && opts.duration_s * opts.rate_hz < 1e7) {
-            return Err(ArmError::Options { reason: "duration_s must be finite, >= 0, and under 1e7 cycles" });
+        if !(opts.duration_s.is_finite()
+            && opts.duration_s >= 0.0
+            && opts.duration_s * opts.rate_hz < 1e7)
+        {
+            return Err(ArmError::Options {
+                reason: "duration_s must be finite, >= 0, and under 1e7 cycles",
+            });
         }
         let n = (opts.duration_s * opts.rate_hz + 1e-9).floor() as usize + 1;
         let mut samples = Vec::with_capacity(n);
@@ -774,7 +889,12 @@ impl<T: Transport> Arm<T> {
                     let speed = d[j].abs() * opts.rate_hz;
                     let max = self.cal.joints[j].max_speed;
                     if speed > max * 1.000_001 {
-                        return Err(ArmError::SpeedLimit { joint: j + 1, speed, max, at_time: t });
+                        return Err(ArmError::SpeedLimit {
+                            joint: j + 1,
+                            speed,
+                            max,
+                            at_time: t,
+                        });
                     }
                 }
             }
@@ -797,14 +917,23 @@ impl<T: Transport> Arm<T> {
         mut on_cycle: impl FnMut(&CycleInfo),
     ) -> Result<FollowReport, FollowError> {
         let mut report = FollowReport::default();
-        let fail = |error: ArmError, report: &FollowReport| FollowError { error, report: report.clone() };
+        let fail = |error: ArmError, report: &FollowReport| FollowError {
+            error,
+            report: Box::new(report.clone()),
+        };
         let samples = self.plan(trajectory, opts).map_err(|e| fail(e, &report))?;
         report.planned_cycles = samples.len();
         let here = self.positions().map_err(|e| fail(e, &report))?;
         for j in 0..4 {
             let d = (samples[0][j] - here[j]).abs();
             if d > opts.max_start_distance {
-                return Err(fail(ArmError::StartTooFar { joint: j + 1, distance: d }, &report));
+                return Err(fail(
+                    ArmError::StartTooFar {
+                        joint: j + 1,
+                        distance: d,
+                    },
+                    &report,
+                ));
             }
         }
         let period = 1.0 / opts.rate_hz;
@@ -815,13 +944,19 @@ impl<T: Transport> Arm<T> {
         report.busy_s.min = f64::INFINITY;
         report.late_s.min = f64::INFINITY;
         for (k, goal) in samples.iter().enumerate() {
-            if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+            if opts
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(Ordering::Relaxed))
+            {
                 self.safe_stop(opts.on_error);
                 report.stopped = Some(StopReason::Requested);
                 break;
             }
             let sched = t0 + k as f64 * period;
-            self.bus.transport_mut().sleep_until(Duration::from_secs_f64(sched));
+            self.bus
+                .transport_mut()
+                .sleep_until(Duration::from_secs_f64(sched));
             let start = self.now();
             let late = start - sched;
             let result = self.send_goals(goal).and_then(|()| self.positions());
@@ -866,7 +1001,14 @@ impl<T: Transport> Arm<T> {
                 measured_n += 1;
             }
             report.elapsed_s = self.now() - t0;
-            on_cycle(&CycleInfo { index: k, t: k as f64 * period, goal: *goal, measured, late_s: late, busy_s: busy });
+            on_cycle(&CycleInfo {
+                index: k,
+                t: k as f64 * period,
+                goal: *goal,
+                measured,
+                late_s: late,
+                busy_s: busy,
+            });
         }
         if report.cycles > 0 {
             report.busy_s.mean = busy_sum / report.cycles as f64;
@@ -886,10 +1028,20 @@ impl<T: Transport> Arm<T> {
     ///
     /// # Errors
     /// As [`Arm::follow`].
-    pub fn move_to(&mut self, q: &Joints, duration_s: f64, opts: Option<&FollowOptions>) -> Result<FollowReport, FollowError> {
-        let start = self.positions().map_err(|error| FollowError { error, report: FollowReport::default() })?;
+    pub fn move_to(
+        &mut self,
+        q: &Joints,
+        duration_s: f64,
+        opts: Option<&FollowOptions>,
+    ) -> Result<FollowReport, FollowError> {
+        let start = self.positions().map_err(|error| FollowError {
+            error,
+            report: Box::default(),
+        })?;
         let target = *q;
-        let mut o = opts.cloned().unwrap_or_else(|| FollowOptions::new(50.0, duration_s));
+        let mut o = opts
+            .cloned()
+            .unwrap_or_else(|| FollowOptions::new(50.0, duration_s));
         o.duration_s = duration_s;
         let d = duration_s.max(1e-9);
         self.follow(
@@ -914,6 +1066,14 @@ pub fn describe_hw_error(bits: u8) -> String {
         (xl430::HW_ELECTRICAL_SHOCK, "electrical shock"),
         (xl430::HW_OVERLOAD, "overload"),
     ];
-    let words: Vec<&str> = NAMES.iter().filter(|(b, _)| bits & b != 0).map(|(_, n)| *n).collect();
-    if words.is_empty() { "a hardware alert".to_owned() } else { words.join(", ") }
+    let words: Vec<&str> = NAMES
+        .iter()
+        .filter(|(b, _)| bits & b != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    if words.is_empty() {
+        "a hardware alert".to_owned()
+    } else {
+        words.join(", ")
+    }
 }

@@ -5,7 +5,9 @@ use std::time::Duration;
 
 use crate::error::Error;
 use crate::protocol::stream::StreamDecoder;
-use crate::protocol::{BROADCAST_ID, BulkReadEntry, CodecError, Protocol, instruction as ins, v1, v2};
+use crate::protocol::{
+    BROADCAST_ID, BulkReadEntry, CodecError, Protocol, instruction as ins, v1, v2,
+};
 use crate::tables::{Model, Register};
 use crate::transport::Transport;
 
@@ -119,15 +121,27 @@ enum Sink<'a> {
 }
 
 fn v1_addr(address: u16) -> Result<u8, Error> {
-    u8::try_from(address).map_err(|_| Error::Encode(CodecError::InvalidArgument { reason: "Protocol 1.0 addresses are 0..=255" }))
+    u8::try_from(address).map_err(|_| {
+        Error::Encode(CodecError::InvalidArgument {
+            reason: "Protocol 1.0 addresses are 0..=255",
+        })
+    })
 }
 
 fn v1_len(len: usize) -> Result<u8, Error> {
-    u8::try_from(len).map_err(|_| Error::Encode(CodecError::InvalidArgument { reason: "Protocol 1.0 lengths are 0..=255" }))
+    u8::try_from(len).map_err(|_| {
+        Error::Encode(CodecError::InvalidArgument {
+            reason: "Protocol 1.0 lengths are 0..=255",
+        })
+    })
 }
 
 fn v2_len(len: usize) -> Result<u16, Error> {
-    u16::try_from(len).map_err(|_| Error::Encode(CodecError::InvalidArgument { reason: "Protocol 2.0 lengths are 0..=65535" }))
+    u16::try_from(len).map_err(|_| {
+        Error::Encode(CodecError::InvalidArgument {
+            reason: "Protocol 2.0 lengths are 0..=65535",
+        })
+    })
 }
 
 impl<T: Transport> Bus<T> {
@@ -236,19 +250,32 @@ impl<T: Transport> Bus<T> {
     /// Split a status error byte into a failure (Err) and alarm bits.
     fn check_status(&mut self, id: u8, error: u8) -> Result<(), Error> {
         let (fail, alarm) = match self.protocol {
-            Protocol::V1 => (error & v1::error::INSTRUCTION_FAILED, error & v1::error::HARDWARE),
+            Protocol::V1 => (
+                error & v1::error::INSTRUCTION_FAILED,
+                error & v1::error::HARDWARE,
+            ),
             Protocol::V2 => (error & v2::error::NUMBER_MASK, error & v2::error::ALERT),
         };
         self.note_alarm(id, alarm);
         if fail != 0 {
             self.stats.servo_errors += 1;
-            return Err(Error::Servo { id, protocol: self.protocol, error });
+            return Err(Error::Servo {
+                id,
+                protocol: self.protocol,
+                error,
+            });
         }
         Ok(())
     }
 
     /// Wait for one status packet from `id` before `deadline`.
-    fn recv_status(&mut self, id: u8, deadline: Duration, mut sink: Sink<'_>, started: Duration) -> Result<(), Error> {
+    fn recv_status(
+        &mut self,
+        id: u8,
+        deadline: Duration,
+        mut sink: Sink<'_>,
+        started: Duration,
+    ) -> Result<(), Error> {
         let mut wrong = None;
         let mut received = 0usize;
         loop {
@@ -256,7 +283,9 @@ impl<T: Transport> Bus<T> {
                 Some(Ok(f)) => {
                     let status = match self.protocol {
                         Protocol::V1 => Some((f.id, f.instruction)),
-                        Protocol::V2 if f.instruction == ins::STATUS => f.params.get(0).map(|e| (f.id, e)),
+                        Protocol::V2 if f.instruction == ins::STATUS => {
+                            f.params.get(0).map(|e| (f.id, e))
+                        }
                         // An echo of a request (some adapters echo): not for us.
                         Protocol::V2 => None,
                     };
@@ -267,15 +296,17 @@ impl<T: Transport> Bus<T> {
                             continue;
                         }
                         Some((sid, error)) => {
-                            let params = if self.protocol == Protocol::V2 { f.params.skip(1) } else { f.params };
+                            let params = if self.protocol == Protocol::V2 {
+                                f.params.skip(1)
+                            } else {
+                                f.params
+                            };
                             let mut bad = None;
                             match sink {
                                 Sink::None => {}
                                 Sink::Exact(ref mut out) => {
                                     let n = params.len();
-                                    if n != out.len() {
-                                        bad = Some(n);
-                                    } else if params.copy_to(out).is_err() {
+                                    if n != out.len() || params.copy_to(out).is_err() {
                                         bad = Some(n);
                                     }
                                 }
@@ -299,7 +330,11 @@ impl<T: Transport> Bus<T> {
                         Sink::None => 0,
                     };
                     self.stats.corrupt += 1;
-                    return Err(Error::BadReply { id, expected, got: n });
+                    return Err(Error::BadReply {
+                        id,
+                        expected,
+                        got: n,
+                    });
                 }
                 return Ok(());
             }
@@ -311,7 +346,11 @@ impl<T: Transport> Bus<T> {
                 }
                 self.stats.timeouts += 1;
                 let waited_us = (self.transport.now().saturating_sub(started)).as_micros() as u64;
-                return Err(Error::Timeout { id, waited_us, received });
+                return Err(Error::Timeout {
+                    id,
+                    waited_us,
+                    received,
+                });
             }
             received += n;
             let mut rest = &self.rx[..n];
@@ -357,7 +396,8 @@ impl<T: Transport> Bus<T> {
                 Err(e) if e.is_transient() && attempt < self.config.retries => {
                     attempt += 1;
                     // Let the rest of a corrupted reply pass before asking again.
-                    let quiet = self.transport.now() + self.config.return_delay + self.byte_time() * 16;
+                    let quiet =
+                        self.transport.now() + self.config.return_delay + self.byte_time() * 16;
                     self.transport.sleep_until(quiet);
                 }
                 Err(e) => {
@@ -368,7 +408,10 @@ impl<T: Transport> Bus<T> {
         }
     }
 
-    fn encode(&mut self, f: impl FnOnce(&mut [u8]) -> Result<usize, CodecError>) -> Result<usize, Error> {
+    fn encode(
+        &mut self,
+        f: impl FnOnce(&mut [u8]) -> Result<usize, CodecError>,
+    ) -> Result<usize, Error> {
         f(&mut self.tx).map_err(Error::Encode)
     }
 
@@ -385,12 +428,24 @@ impl<T: Transport> Bus<T> {
         let timeout = self.timeout_for(n, 1, self.status_len(data_len));
         let mut data = [0u8; 3];
         self.transact(n, timeout, |bus, deadline, started| {
-            let sink = if data_len == 3 { Sink::Exact(&mut data) } else { Sink::None };
+            let sink = if data_len == 3 {
+                Sink::Exact(&mut data)
+            } else {
+                Sink::None
+            };
             bus.recv_status(id, deadline, sink, started)
         })?;
         Ok(match self.protocol {
-            Protocol::V1 => Ping { id, model_number: None, firmware: None },
-            Protocol::V2 => Ping { id, model_number: Some(u16::from_le_bytes([data[0], data[1]])), firmware: Some(data[2]) },
+            Protocol::V1 => Ping {
+                id,
+                model_number: None,
+                firmware: None,
+            },
+            Protocol::V2 => Ping {
+                id,
+                model_number: Some(u16::from_le_bytes([data[0], data[1]])),
+                firmware: Some(data[2]),
+            },
         })
     }
 
@@ -400,7 +455,10 @@ impl<T: Transport> Bus<T> {
     /// [`Error::Unsupported`] on Protocol 1.0; transport errors.
     pub fn broadcast_ping(&mut self) -> Result<Vec<Ping>, Error> {
         if self.protocol == Protocol::V1 {
-            return Err(Error::Unsupported { what: "broadcast ping", protocol: self.protocol });
+            return Err(Error::Unsupported {
+                what: "broadcast ping",
+                protocol: self.protocol,
+            });
         }
         let n = self.encode(|b| v2::encode_ping(b, BROADCAST_ID))?;
         self.send(n)?;
@@ -410,8 +468,15 @@ impl<T: Transport> Bus<T> {
             while let Some(r) = self.decoder.next_frame() {
                 if let Ok(f) = r {
                     let mut d = [0u8; 4];
-                    if f.instruction == ins::STATUS && f.params.len() == 4 && f.params.copy_to(&mut d).is_ok() {
-                        found.push(Ping { id: f.id, model_number: Some(u16::from_le_bytes([d[1], d[2]])), firmware: Some(d[3]) });
+                    if f.instruction == ins::STATUS
+                        && f.params.len() == 4
+                        && f.params.copy_to(&mut d).is_ok()
+                    {
+                        found.push(Ping {
+                            id: f.id,
+                            model_number: Some(u16::from_le_bytes([d[1], d[2]])),
+                            firmware: Some(d[3]),
+                        });
                     }
                 }
             }
@@ -492,7 +557,9 @@ impl<T: Transport> Bus<T> {
             }
         };
         let timeout = self.timeout_for(n, 1, self.status_len(len));
-        self.transact(n, timeout, |bus, deadline, started| bus.recv_status(id, deadline, Sink::Exact(out), started))
+        self.transact(n, timeout, |bus, deadline, started| {
+            bus.recv_status(id, deadline, Sink::Exact(out), started)
+        })
     }
 
     fn read_u16(&mut self, id: u8, address: u16) -> Result<u16, Error> {
@@ -558,7 +625,9 @@ impl<T: Transport> Bus<T> {
             return Ok(());
         }
         let timeout = self.timeout_for(n, 1, self.status_len(0));
-        self.transact(n, timeout, |bus, deadline, started| bus.recv_status(id, deadline, Sink::None, started))
+        self.transact(n, timeout, |bus, deadline, started| {
+            bus.recv_status(id, deadline, Sink::None, started)
+        })
     }
 
     /// Write one register.
@@ -599,7 +668,13 @@ impl<T: Transport> Bus<T> {
     ///
     /// # Errors
     /// [`Error::Encode`] for inconsistent arguments; transport errors.
-    pub fn sync_write(&mut self, address: u16, len: usize, ids: &[u8], data: &[u8]) -> Result<(), Error> {
+    pub fn sync_write(
+        &mut self,
+        address: u16,
+        len: usize,
+        ids: &[u8],
+        data: &[u8],
+    ) -> Result<(), Error> {
         let n = match self.protocol {
             Protocol::V1 => {
                 let (a, l) = (v1_addr(address)?, v1_len(len)?);
@@ -620,15 +695,27 @@ impl<T: Transport> Bus<T> {
     ///
     /// # Errors
     /// [`Error::Unsupported`] for sync modes on Protocol 1.0; as [`Bus::read`].
-    pub fn read_group(&mut self, address: u16, len: usize, ids: &[u8], out: &mut [u8], mode: GroupRead) -> Result<(), Error> {
+    pub fn read_group(
+        &mut self,
+        address: u16,
+        len: usize,
+        ids: &[u8],
+        out: &mut [u8],
+        mode: GroupRead,
+    ) -> Result<(), Error> {
         if out.len() != ids.len() * len || ids.is_empty() || len == 0 {
-            return Err(Error::Encode(CodecError::InvalidArgument { reason: "out must hold ids.len() * len bytes, len > 0" }));
+            return Err(Error::Encode(CodecError::InvalidArgument {
+                reason: "out must hold ids.len() * len bytes, len > 0",
+            }));
         }
         let mode = match (mode, self.protocol) {
             (GroupRead::Auto, Protocol::V1) => GroupRead::Each,
             (GroupRead::Auto, Protocol::V2) => GroupRead::FastSync,
             (GroupRead::Sync | GroupRead::FastSync, Protocol::V1) => {
-                return Err(Error::Unsupported { what: "sync read", protocol: Protocol::V1 });
+                return Err(Error::Unsupported {
+                    what: "sync read",
+                    protocol: Protocol::V1,
+                });
             }
             (m, _) => m,
         };
@@ -648,9 +735,18 @@ impl<T: Transport> Bus<T> {
     ///
     /// # Errors
     /// As [`Bus::read_group`].
-    pub fn sync_read(&mut self, address: u16, len: usize, ids: &[u8], out: &mut [u8]) -> Result<(), Error> {
+    pub fn sync_read(
+        &mut self,
+        address: u16,
+        len: usize,
+        ids: &[u8],
+        out: &mut [u8],
+    ) -> Result<(), Error> {
         if self.protocol == Protocol::V1 {
-            return Err(Error::Unsupported { what: "sync read", protocol: Protocol::V1 });
+            return Err(Error::Unsupported {
+                what: "sync read",
+                protocol: Protocol::V1,
+            });
         }
         let l = v2_len(len)?;
         let n = self.encode(|b| v2::encode_sync_read(b, address, l, ids))?;
@@ -667,16 +763,27 @@ impl<T: Transport> Bus<T> {
     ///
     /// # Errors
     /// As [`Bus::read_group`].
-    pub fn fast_sync_read(&mut self, address: u16, len: usize, ids: &[u8], out: &mut [u8]) -> Result<(), Error> {
+    pub fn fast_sync_read(
+        &mut self,
+        address: u16,
+        len: usize,
+        ids: &[u8],
+        out: &mut [u8],
+    ) -> Result<(), Error> {
         if self.protocol == Protocol::V1 {
-            return Err(Error::Unsupported { what: "fast sync read", protocol: Protocol::V1 });
+            return Err(Error::Unsupported {
+                what: "fast sync read",
+                protocol: Protocol::V1,
+            });
         }
         let l = v2_len(len)?;
         let n = self.encode(|b| v2::encode_fast_sync_read(b, address, l, ids))?;
         let reply = 8 + ids.len() * (4 + len);
         let timeout = self.timeout_for(n, 1, reply);
         let lens = vec![len; ids.len()];
-        self.transact(n, timeout, |bus, deadline, started| bus.recv_fast(ids, &lens, out, deadline, started))
+        self.transact(n, timeout, |bus, deadline, started| {
+            bus.recv_fast(ids, &lens, out, deadline, started)
+        })
     }
 
     /// Bulk read (Protocol 2.0): a different range from each servo; `out` holds the
@@ -684,13 +791,23 @@ impl<T: Transport> Bus<T> {
     ///
     /// # Errors
     /// As [`Bus::read_group`].
-    pub fn bulk_read(&mut self, entries: &[BulkReadEntry], out: &mut [u8], fast: bool) -> Result<(), Error> {
+    pub fn bulk_read(
+        &mut self,
+        entries: &[BulkReadEntry],
+        out: &mut [u8],
+        fast: bool,
+    ) -> Result<(), Error> {
         if self.protocol == Protocol::V1 {
-            return Err(Error::Unsupported { what: "bulk read (the AX-12A has none)", protocol: Protocol::V1 });
+            return Err(Error::Unsupported {
+                what: "bulk read (the AX-12A has none)",
+                protocol: Protocol::V1,
+            });
         }
         let total: usize = entries.iter().map(|e| usize::from(e.len)).sum();
         if out.len() != total {
-            return Err(Error::Encode(CodecError::InvalidArgument { reason: "out must hold the sum of the entries' lengths" }));
+            return Err(Error::Encode(CodecError::InvalidArgument {
+                reason: "out must hold the sum of the entries' lengths",
+            }));
         }
         let n = if fast {
             self.encode(|b| v2::encode_fast_bulk_read(b, entries))?
@@ -701,7 +818,9 @@ impl<T: Transport> Bus<T> {
         let lens: Vec<usize> = entries.iter().map(|e| usize::from(e.len)).collect();
         if fast {
             let timeout = self.timeout_for(n, 1, 8 + 4 * entries.len() + total);
-            self.transact(n, timeout, |bus, deadline, started| bus.recv_fast(&ids, &lens, out, deadline, started))
+            self.transact(n, timeout, |bus, deadline, started| {
+                bus.recv_fast(&ids, &lens, out, deadline, started)
+            })
         } else {
             let reply: usize = lens.iter().map(|&l| self.status_len(l)).sum();
             let timeout = self.timeout_for(n, entries.len(), reply);
@@ -717,7 +836,14 @@ impl<T: Transport> Bus<T> {
         }
     }
 
-    fn recv_fast(&mut self, ids: &[u8], lens: &[usize], out: &mut [u8], deadline: Duration, started: Duration) -> Result<(), Error> {
+    fn recv_fast(
+        &mut self,
+        ids: &[u8],
+        lens: &[usize],
+        out: &mut [u8],
+        deadline: Duration,
+        started: Duration,
+    ) -> Result<(), Error> {
         let first = ids.first().copied().unwrap_or(BROADCAST_ID);
         let mut received = 0usize;
         loop {
@@ -732,7 +858,10 @@ impl<T: Transport> Bus<T> {
                         match v2::decode_fast_entry(f.raw, off, l) {
                             Ok((e, next)) => {
                                 if e.id != id {
-                                    res = Err(Error::WrongId { expected: id, got: e.id });
+                                    res = Err(Error::WrongId {
+                                        expected: id,
+                                        got: e.id,
+                                    });
                                     break;
                                 }
                                 let (chunk, tail) = rest.split_at_mut(l);
@@ -776,7 +905,11 @@ impl<T: Transport> Bus<T> {
             if n == 0 {
                 self.stats.timeouts += 1;
                 let waited_us = (self.transport.now().saturating_sub(started)).as_micros() as u64;
-                return Err(Error::Timeout { id: first, waited_us, received });
+                return Err(Error::Timeout {
+                    id: first,
+                    waited_us,
+                    received,
+                });
             }
             received += n;
             let mut rest = &self.rx[..n];

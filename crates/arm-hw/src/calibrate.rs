@@ -46,7 +46,15 @@ pub const LIMIT_MARGIN: f64 = 0.05;
 /// # Errors
 /// [`ArmError::Calibration`] if a joint did not move by about a quarter turn between the
 /// poses (the user should redo them), or if the result does not validate.
-pub fn solve(base: &Calibration, at_poses: &[[i32; 4]; 2], sweep: Option<([i32; 4], [i32; 4])>) -> Result<Calibration, ArmError> {
+#[allow(
+    clippy::needless_range_loop,
+    reason = "the joint index runs over several parallel arrays"
+)]
+pub fn solve(
+    base: &Calibration,
+    at_poses: &[[i32; 4]; 2],
+    sweep: Option<([i32; 4], [i32; 4])>,
+) -> Result<Calibration, ArmError> {
     let p = poses();
     let mut cal = base.clone();
     for j in 0..4 {
@@ -80,7 +88,11 @@ pub fn solve(base: &Calibration, at_poses: &[[i32; 4]; 2], sweep: Option<([i32; 
             let (min, max) = (a.min(b) + LIMIT_MARGIN, a.max(b) - LIMIT_MARGIN);
             if max - min < 0.2 {
                 return Err(ArmError::Calibration {
-                    reason: format!("joint {}: the sweep covered only {:.0} deg; move each joint through its whole safe range", j + 1, (b - a).abs().to_degrees()),
+                    reason: format!(
+                        "joint {}: the sweep covered only {:.0} deg; move each joint through its whole safe range",
+                        j + 1,
+                        (b - a).abs().to_degrees()
+                    ),
                 });
             }
             cal.joints[j].min = min;

@@ -26,7 +26,9 @@ pub enum Error {
         received: usize,
     },
     /// A reply arrived corrupted (checksum/CRC, bad length).
-    #[error("reply from servo {id} was corrupted ({error}); check the cable, termination and baud rate")]
+    #[error(
+        "reply from servo {id} was corrupted ({error}); check the cable, termination and baud rate"
+    )]
     Corrupt {
         /// The servo that was asked.
         id: u8,
@@ -34,7 +36,9 @@ pub enum Error {
         error: CodecError,
     },
     /// A reply came from another servo than the one asked.
-    #[error("expected a reply from servo {expected}, got one from servo {got}; are two servos sharing an ID?")]
+    #[error(
+        "expected a reply from servo {expected}, got one from servo {got}; are two servos sharing an ID?"
+    )]
     WrongId {
         /// The servo asked.
         expected: u8,
@@ -76,10 +80,21 @@ impl Error {
     #[must_use]
     pub fn is_transient(&self) -> bool {
         match self {
-            Error::Timeout { .. } | Error::Corrupt { .. } | Error::WrongId { .. } | Error::BadReply { .. } => true,
+            Error::Timeout { .. }
+            | Error::Corrupt { .. }
+            | Error::WrongId { .. }
+            | Error::BadReply { .. } => true,
             // The servo saw a corrupted request.
-            Error::Servo { protocol: Protocol::V1, error, .. } => error & v1::error::CHECKSUM != 0,
-            Error::Servo { protocol: Protocol::V2, error, .. } => error & v2::error::NUMBER_MASK == v2::error::CRC,
+            Error::Servo {
+                protocol: Protocol::V1,
+                error,
+                ..
+            } => error & v1::error::CHECKSUM != 0,
+            Error::Servo {
+                protocol: Protocol::V2,
+                error,
+                ..
+            } => error & v2::error::NUMBER_MASK == v2::error::CRC,
             _ => false,
         }
     }
@@ -99,8 +114,16 @@ pub fn describe_servo_error(protocol: Protocol, error: u8) -> String {
                 (v1::error::OVERLOAD, "overload"),
                 (v1::error::INSTRUCTION, "undefined instruction"),
             ];
-            let words: Vec<&str> = NAMES.iter().filter(|(b, _)| error & b != 0).map(|(_, n)| *n).collect();
-            if words.is_empty() { "no error".to_owned() } else { words.join(", ") }
+            let words: Vec<&str> = NAMES
+                .iter()
+                .filter(|(b, _)| error & b != 0)
+                .map(|(_, n)| *n)
+                .collect();
+            if words.is_empty() {
+                "no error".to_owned()
+            } else {
+                words.join(", ")
+            }
         }
         Protocol::V2 => {
             let n = match error & v2::error::NUMBER_MASK {
@@ -111,10 +134,16 @@ pub fn describe_servo_error(protocol: Protocol, error: u8) -> String {
                 v2::error::DATA_RANGE => "data out of range",
                 v2::error::DATA_LENGTH => "data length error",
                 v2::error::DATA_LIMIT => "data over the limit",
-                v2::error::ACCESS => "access error (read-only, undefined, or EEPROM with torque on)",
+                v2::error::ACCESS => {
+                    "access error (read-only, undefined, or EEPROM with torque on)"
+                }
                 _ => "unknown error number",
             };
-            if error & v2::error::ALERT != 0 { format!("{n} (hardware alert set)") } else { n.to_owned() }
+            if error & v2::error::ALERT != 0 {
+                format!("{n} (hardware alert set)")
+            } else {
+                n.to_owned()
+            }
         }
     }
 }

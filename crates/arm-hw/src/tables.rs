@@ -188,7 +188,9 @@ pub mod ax12a {
     /// A Present Speed value from a signed speed (rad/s).
     #[must_use]
     pub fn speed_raw(rad_s: f64) -> i32 {
-        let mag = (rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT).round().min(1023.0) as i32;
+        let mag = (rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT)
+            .round()
+            .min(1023.0) as i32;
         if rad_s < 0.0 { mag | 0x400 } else { mag }
     }
 
@@ -197,7 +199,11 @@ pub mod ax12a {
     #[must_use]
     pub fn moving_speed_raw(limit_rad_s: f64) -> i32 {
         let units = (limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT).round();
-        if !units.is_finite() || units >= 1023.0 { 0 } else { (units as i32).max(1) }
+        if !units.is_finite() || units >= 1023.0 {
+            0
+        } else {
+            (units as i32).max(1)
+        }
     }
 
     /// A signed load as a fraction of stall torque from a Present Load value.
@@ -392,7 +398,11 @@ pub mod xl430 {
     #[must_use]
     pub fn profile_velocity_raw(limit_rad_s: f64) -> i32 {
         let units = (limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT).round();
-        if !units.is_finite() || units >= 32767.0 { 0 } else { (units as i32).max(1) }
+        if !units.is_finite() || units >= 32767.0 {
+            0
+        } else {
+            (units as i32).max(1)
+        }
     }
 
     /// A signed fraction of stall torque from a Present Load value.
@@ -550,7 +560,9 @@ impl Model {
     /// The register that covers `address`, if any.
     #[must_use]
     pub fn register_at(self, address: u16) -> Option<&'static Register> {
-        self.table().iter().find(|r| r.address <= address && address < r.end())
+        self.table()
+            .iter()
+            .find(|r| r.address <= address && address < r.end())
     }
 
     /// Its registers by role.
@@ -659,7 +671,11 @@ impl Model {
             Model::Ax12a => ax12a::speed_rad_s(raw & 0x3FF),
             Model::Xl430W250 => xl430::speed_rad_s(raw),
         };
-        if raw == 0 { self.no_load_speed_rad_s() } else { v.abs().min(self.no_load_speed_rad_s()) }
+        if raw == 0 {
+            self.no_load_speed_rad_s()
+        } else {
+            v.abs().min(self.no_load_speed_rad_s())
+        }
     }
 
     /// Signed fraction of stall torque of a Present Load value.
@@ -779,12 +795,21 @@ mod tests {
         for m in Model::ALL {
             let t = m.table();
             for w in t.windows(2) {
-                assert!(w[0].end() <= w[1].address, "{} overlaps {}", w[0].name, w[1].name);
+                assert!(
+                    w[0].end() <= w[1].address,
+                    "{} overlaps {}",
+                    w[0].name,
+                    w[1].name
+                );
             }
             let last = t.last().map(|r| usize::from(r.end())).unwrap_or(0);
             assert_eq!(last, m.table_len(), "{m}");
             for r in t {
-                assert!(r.min <= r.default && r.default <= r.max || r.access == Access::R, "{}", r.name);
+                assert!(
+                    r.min <= r.default && r.default <= r.max || r.access == Access::R,
+                    "{}",
+                    r.name
+                );
             }
         }
     }
@@ -794,10 +819,16 @@ mod tests {
         // ARM.md: AX-12A Goal Position 30/2, Present Position 36/2; X: Goal 116/4, Present 132/4.
         let a = Model::Ax12a.roles();
         assert_eq!((a.goal_position.address, a.goal_position.size), (30, 2));
-        assert_eq!((a.present_position.address, a.present_position.size), (36, 2));
+        assert_eq!(
+            (a.present_position.address, a.present_position.size),
+            (36, 2)
+        );
         let x = Model::Xl430W250.roles();
         assert_eq!((x.goal_position.address, x.goal_position.size), (116, 4));
-        assert_eq!((x.present_position.address, x.present_position.size), (132, 4));
+        assert_eq!(
+            (x.present_position.address, x.present_position.size),
+            (132, 4)
+        );
         assert_eq!(x.hardware_error.map(|r| r.address), Some(70));
     }
 
@@ -805,8 +836,15 @@ mod tests {
     fn conversions() {
         // 0.29 deg per tick (rounded) and 0.111 rpm per speed unit.
         assert!((Model::Ax12a.rad_per_tick().to_degrees() - 0.29).abs() < 0.005);
-        assert!((ax12a::speed_rad_s(0x400 | 100) + 100.0 * 0.111 * 2.0 * core::f64::consts::PI / 60.0).abs() < 1e-12);
-        assert_eq!(ax12a::load_raw(ax12a::load_fraction(0x400 | 300)), 0x400 | 300);
+        assert!(
+            (ax12a::speed_rad_s(0x400 | 100) + 100.0 * 0.111 * 2.0 * core::f64::consts::PI / 60.0)
+                .abs()
+                < 1e-12
+        );
+        assert_eq!(
+            ax12a::load_raw(ax12a::load_fraction(0x400 | 300)),
+            0x400 | 300
+        );
         assert_eq!(Model::Ax12a.baud_raw(1_000_000), Some(1));
         assert_eq!(Model::Ax12a.baud_raw(57_600), Some(34));
         assert_eq!(Model::Xl430W250.baud_raw(1_000_000), Some(3));

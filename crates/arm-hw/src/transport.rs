@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 #[non_exhaustive]
 pub enum TransportError {
     /// The serial port could not be opened or configured.
-    #[error("serial port {path}: {source}; check the path (ls /dev/ttyUSB* /dev/ttyACM*), that it is not in use, and that you are in the dialout group")]
+    #[error(
+        "serial port {path}: {source}; check the path (ls /dev/ttyUSB* /dev/ttyACM*), that it is not in use, and that you are in the dialout group"
+    )]
     Open {
         /// The port.
         path: String,
@@ -116,7 +118,10 @@ pub struct SerialTransport {
 
 impl std::fmt::Debug for SerialTransport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SerialTransport").field("path", &self.path).field("baud", &self.baud).finish_non_exhaustive()
+        f.debug_struct("SerialTransport")
+            .field("path", &self.path)
+            .field("baud", &self.baud)
+            .finish_non_exhaustive()
     }
 }
 
@@ -129,7 +134,10 @@ impl SerialTransport {
         let port = serialport::new(path, baud)
             .timeout(Duration::from_millis(10))
             .open()
-            .map_err(|source| TransportError::Open { path: path.to_owned(), source })?;
+            .map_err(|source| TransportError::Open {
+                path: path.to_owned(),
+                source,
+            })?;
         let mut warnings = Vec::new();
         let mut latency = Duration::from_millis(1);
         if let Some(ms) = ftdi_latency_timer_ms(path) {
@@ -138,7 +146,14 @@ impl SerialTransport {
                 warnings.push(ftdi_warning(path, ms));
             }
         }
-        Ok(SerialTransport { port, path: path.to_owned(), baud, epoch: Instant::now(), latency, warnings })
+        Ok(SerialTransport {
+            port,
+            path: path.to_owned(),
+            baud,
+            epoch: Instant::now(),
+            latency,
+            warnings,
+        })
     }
 
     /// Warnings found while opening (e.g. a slow FTDI latency timer), each with its fix.
@@ -180,8 +195,16 @@ pub fn ftdi_warning(path: &str, ms: u32) -> String {
 
 impl Transport for SerialTransport {
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        self.port.write_all(bytes).map_err(|source| TransportError::Io { op: "writing", source })?;
-        self.port.flush().map_err(|source| TransportError::Io { op: "flushing", source })
+        self.port
+            .write_all(bytes)
+            .map_err(|source| TransportError::Io {
+                op: "writing",
+                source,
+            })?;
+        self.port.flush().map_err(|source| TransportError::Io {
+            op: "flushing",
+            source,
+        })
     }
 
     fn read(&mut self, buf: &mut [u8], deadline: Duration) -> Result<usize, TransportError> {
@@ -191,12 +214,28 @@ impl Transport for SerialTransport {
                 return Ok(0);
             }
             let wait = (deadline - now).max(Duration::from_micros(100));
-            self.port.set_timeout(wait).map_err(|e| TransportError::Io { op: "setting the timeout", source: e.into() })?;
+            self.port
+                .set_timeout(wait)
+                .map_err(|e| TransportError::Io {
+                    op: "setting the timeout",
+                    source: e.into(),
+                })?;
             match self.port.read(buf) {
                 Ok(n) if n > 0 => return Ok(n),
                 Ok(_) => {}
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock) => {}
-                Err(source) => return Err(TransportError::Io { op: "reading", source }),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut
+                            | std::io::ErrorKind::Interrupted
+                            | std::io::ErrorKind::WouldBlock
+                    ) => {}
+                Err(source) => {
+                    return Err(TransportError::Io {
+                        op: "reading",
+                        source,
+                    });
+                }
             }
         }
     }
@@ -204,7 +243,10 @@ impl Transport for SerialTransport {
     fn discard_input(&mut self) -> Result<(), TransportError> {
         self.port
             .clear(serialport::ClearBuffer::Input)
-            .map_err(|e| TransportError::Io { op: "discarding input", source: e.into() })
+            .map_err(|e| TransportError::Io {
+                op: "discarding input",
+                source: e.into(),
+            })
     }
 
     fn baud(&self) -> u32 {
@@ -212,7 +254,9 @@ impl Transport for SerialTransport {
     }
 
     fn set_baud(&mut self, baud: u32) -> Result<(), TransportError> {
-        self.port.set_baud_rate(baud).map_err(|_| TransportError::Baud { baud })?;
+        self.port
+            .set_baud_rate(baud)
+            .map_err(|_| TransportError::Baud { baud })?;
         self.baud = baud;
         Ok(())
     }

@@ -157,7 +157,9 @@ pub enum CodecError {
         instruction: u8,
     },
     /// A protocol number other than 1 or 2.
-    #[error("unknown protocol {number}: use 1 (Protocol 1.0, AX-12A) or 2 (Protocol 2.0, X-series)")]
+    #[error(
+        "unknown protocol {number}: use 1 (Protocol 1.0, AX-12A) or 2 (Protocol 2.0, X-series)"
+    )]
     UnknownProtocol {
         /// The number given.
         number: u8,
@@ -185,7 +187,12 @@ impl<'a> Params<'a> {
     /// Parameters that need no unstuffing (Protocol 1.0, fast-read blocks).
     #[must_use]
     pub fn plain(raw: &'a [u8]) -> Self {
-        Params { raw, skip: 0, stuffed: false, unstuffed_marker: false }
+        Params {
+            raw,
+            skip: 0,
+            stuffed: false,
+            unstuffed_marker: false,
+        }
     }
 
     /// Parameters as received on Protocol 2.0, with stuffing bytes still in place.
@@ -208,7 +215,12 @@ impl<'a> Params<'a> {
         if m == 3 {
             unstuffed_marker = true;
         }
-        Params { raw, skip: 0, stuffed, unstuffed_marker }
+        Params {
+            raw,
+            skip: 0,
+            stuffed,
+            unstuffed_marker,
+        }
     }
 
     /// The bytes as on the wire (stuffing included).
@@ -220,7 +232,11 @@ impl<'a> Params<'a> {
     /// The parameters without copying, when no stuffing byte needs removing.
     #[must_use]
     pub fn as_slice(&self) -> Option<&'a [u8]> {
-        if self.stuffed { None } else { self.raw.get(self.skip..) }
+        if self.stuffed {
+            None
+        } else {
+            self.raw.get(self.skip..)
+        }
     }
 
     /// The unstuffed bytes, in order.
@@ -247,7 +263,11 @@ impl<'a> Params<'a> {
     /// Number of unstuffed parameter bytes.
     #[must_use]
     pub fn len(&self) -> usize {
-        if self.stuffed { self.iter().count() } else { self.raw.len().saturating_sub(self.skip) }
+        if self.stuffed {
+            self.iter().count()
+        } else {
+            self.raw.len().saturating_sub(self.skip)
+        }
     }
 
     /// Whether there are no parameters.
@@ -272,13 +292,19 @@ impl<'a> Params<'a> {
     pub fn copy_to(&self, out: &mut [u8]) -> Result<usize, CodecError> {
         if let Some(s) = self.as_slice() {
             let available = out.len();
-            let dst = out.get_mut(..s.len()).ok_or(CodecError::BufferTooSmall { needed: s.len(), available })?;
+            let dst = out.get_mut(..s.len()).ok_or(CodecError::BufferTooSmall {
+                needed: s.len(),
+                available,
+            })?;
             dst.copy_from_slice(s);
             return Ok(s.len());
         }
         let n = self.len();
         if out.len() < n {
-            return Err(CodecError::BufferTooSmall { needed: n, available: out.len() });
+            return Err(CodecError::BufferTooSmall {
+                needed: n,
+                available: out.len(),
+            });
         }
         for (d, b) in out.iter_mut().zip(self.iter()) {
             *d = b;
@@ -296,7 +322,10 @@ impl<'a> Params<'a> {
     /// The same parameters without the first `n` unstuffed bytes.
     #[must_use]
     pub fn skip(self, n: usize) -> Self {
-        Params { skip: self.skip + n, ..self }
+        Params {
+            skip: self.skip + n,
+            ..self
+        }
     }
 }
 
@@ -351,7 +380,8 @@ pub fn decode_status(protocol: Protocol, buf: &[u8]) -> Result<(Status<'_>, usiz
 
 pub(crate) fn out_slice(buf: &mut [u8], needed: usize) -> Result<&mut [u8], CodecError> {
     let available = buf.len();
-    buf.get_mut(..needed).ok_or(CodecError::BufferTooSmall { needed, available })
+    buf.get_mut(..needed)
+        .ok_or(CodecError::BufferTooSmall { needed, available })
 }
 
 /// One step of the matcher for the Protocol 2.0 stuffing pattern `FF FF FD`: `m` is how

@@ -53,12 +53,17 @@ pub fn scan(protocol: Protocol, buf: &[u8]) -> Scan {
     let Some(start) = start else {
         // A lone trailing 0xFF may begin a v1 header.
         let keep = usize::from(buf.last() == Some(&0xFF));
-        return Scan::Garbage { discard: buf.len() - keep };
+        return Scan::Garbage {
+            discard: buf.len() - keep,
+        };
     };
     match decode_frame(protocol, &buf[start..]) {
         Ok((_, len)) => Scan::Packet { start, len },
         Err(CodecError::Incomplete { needed }) => Scan::NeedMore { start, needed },
-        Err(error) => Scan::Corrupt { discard: start + 1, error },
+        Err(error) => Scan::Corrupt {
+            discard: start + 1,
+            error,
+        },
     }
 }
 
@@ -77,7 +82,13 @@ impl<const N: usize> StreamDecoder<N> {
     /// An empty decoder.
     #[must_use]
     pub fn new(protocol: Protocol) -> Self {
-        StreamDecoder { protocol, buf: [0; N], len: 0, consumed: 0, dropped: 0 }
+        StreamDecoder {
+            protocol,
+            buf: [0; N],
+            len: 0,
+            consumed: 0,
+            dropped: 0,
+        }
     }
 
     /// The protocol this decoder expects.
@@ -130,35 +141,33 @@ impl<const N: usize> StreamDecoder<N> {
             self.drop_front(self.consumed);
             self.consumed = 0;
         }
-        loop {
-            match scan(self.protocol, &self.buf[..self.len]) {
-                Scan::Packet { start, len } => {
-                    self.dropped += start;
-                    self.drop_front(start);
-                    self.consumed = len;
-                    return Some(decode_frame(self.protocol, &self.buf[..len]).map(|(f, _)| f));
+        match scan(self.protocol, &self.buf[..self.len]) {
+            Scan::Packet { start, len } => {
+                self.dropped += start;
+                self.drop_front(start);
+                self.consumed = len;
+                Some(decode_frame(self.protocol, &self.buf[..len]).map(|(f, _)| f))
+            }
+            Scan::NeedMore { start, needed } => {
+                self.dropped += start;
+                self.drop_front(start);
+                if needed > N {
+                    // It can never fit: a corrupt length field. Skip this header.
+                    self.dropped += 1;
+                    self.drop_front(1);
+                    return Some(Err(CodecError::BadLength { len: needed }));
                 }
-                Scan::NeedMore { start, needed } => {
-                    self.dropped += start;
-                    self.drop_front(start);
-                    if needed > N {
-                        // It can never fit: a corrupt length field. Skip this header.
-                        self.dropped += 1;
-                        self.drop_front(1);
-                        return Some(Err(CodecError::BadLength { len: needed }));
-                    }
-                    return None;
-                }
-                Scan::Garbage { discard } => {
-                    self.dropped += discard;
-                    self.drop_front(discard);
-                    return None;
-                }
-                Scan::Corrupt { discard, error } => {
-                    self.dropped += discard;
-                    self.drop_front(discard);
-                    return Some(Err(error));
-                }
+                None
+            }
+            Scan::Garbage { discard } => {
+                self.dropped += discard;
+                self.drop_front(discard);
+                None
+            }
+            Scan::Corrupt { discard, error } => {
+                self.dropped += discard;
+                self.drop_front(discard);
+                Some(Err(error))
             }
         }
     }

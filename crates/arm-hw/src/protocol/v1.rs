@@ -8,7 +8,9 @@
 //! assert_eq!(&buf[..n], &[0xFF, 0xFF, 0x01, 0x02, 0x01, 0xFB]);
 //! ```
 
-use super::{BROADCAST_ID, BulkReadEntry, CodecError, Frame, Params, Status, instruction as ins, out_slice};
+use super::{
+    BROADCAST_ID, BulkReadEntry, CodecError, Frame, Params, Status, instruction as ins, out_slice,
+};
 
 /// Bits of the Protocol 1.0 status error byte.
 pub mod error {
@@ -45,7 +47,9 @@ pub fn checksum(bytes: &[u8]) -> u8 {
 
 fn check_id(id: u8) -> Result<(), CodecError> {
     if id > BROADCAST_ID {
-        Err(CodecError::InvalidArgument { reason: "servo ID must be 0..=253, or 254 for broadcast" })
+        Err(CodecError::InvalidArgument {
+            reason: "servo ID must be 0..=253, or 254 for broadcast",
+        })
     } else {
         Ok(())
     }
@@ -61,7 +65,10 @@ fn encode_with(
 ) -> Result<usize, CodecError> {
     check_id(id)?;
     if n > MAX_PARAMS {
-        return Err(CodecError::TooLong { len: n, max: MAX_PARAMS });
+        return Err(CodecError::TooLong {
+            len: n,
+            max: MAX_PARAMS,
+        });
     }
     let total = n + OVERHEAD;
     let out = out_slice(buf, total)?;
@@ -102,9 +109,17 @@ pub fn encode_read(buf: &mut [u8], id: u8, address: u8, len: u8) -> Result<usize
     encode(buf, id, ins::READ, &[address, len])
 }
 
-fn encode_addr_data(buf: &mut [u8], id: u8, inst: u8, address: u8, data: &[u8]) -> Result<usize, CodecError> {
+fn encode_addr_data(
+    buf: &mut [u8],
+    id: u8,
+    inst: u8,
+    address: u8,
+    data: &[u8],
+) -> Result<usize, CodecError> {
     if data.is_empty() {
-        return Err(CodecError::InvalidArgument { reason: "a write needs at least one data byte" });
+        return Err(CodecError::InvalidArgument {
+            reason: "a write needs at least one data byte",
+        });
     }
     encode_with(buf, id, inst, data.len() + 1, |p| {
         p[0] = address;
@@ -125,7 +140,12 @@ pub fn encode_write(buf: &mut [u8], id: u8, address: u8, data: &[u8]) -> Result<
 ///
 /// # Errors
 /// As [`encode_write`].
-pub fn encode_reg_write(buf: &mut [u8], id: u8, address: u8, data: &[u8]) -> Result<usize, CodecError> {
+pub fn encode_reg_write(
+    buf: &mut [u8],
+    id: u8,
+    address: u8,
+    data: &[u8],
+) -> Result<usize, CodecError> {
     encode_addr_data(buf, id, ins::REG_WRITE, address, data)
 }
 
@@ -158,7 +178,13 @@ pub fn encode_reboot(buf: &mut [u8], id: u8) -> Result<usize, CodecError> {
 ///
 /// # Errors
 /// As [`encode`]; `data` of the wrong length, no IDs, `len` 0.
-pub fn encode_sync_write(buf: &mut [u8], address: u8, len: u8, ids: &[u8], data: &[u8]) -> Result<usize, CodecError> {
+pub fn encode_sync_write(
+    buf: &mut [u8],
+    address: u8,
+    len: u8,
+    ids: &[u8],
+    data: &[u8],
+) -> Result<usize, CodecError> {
     let l = usize::from(len);
     if ids.is_empty() || l == 0 || data.len() != ids.len() * l {
         return Err(CodecError::InvalidArgument {
@@ -167,19 +193,27 @@ pub fn encode_sync_write(buf: &mut [u8], address: u8, len: u8, ids: &[u8], data:
     }
     for &id in ids {
         if id >= BROADCAST_ID {
-            return Err(CodecError::InvalidArgument { reason: "sync write IDs must be 0..=253" });
+            return Err(CodecError::InvalidArgument {
+                reason: "sync write IDs must be 0..=253",
+            });
         }
     }
-    encode_with(buf, BROADCAST_ID, ins::SYNC_WRITE, 2 + ids.len() * (l + 1), |p| {
-        p[0] = address;
-        p[1] = len;
-        for (k, (&id, chunk)) in ids.iter().zip(data.chunks_exact(l)).enumerate() {
-            let o = 2 + k * (l + 1);
-            p[o] = id;
-            p[o + 1..o + 1 + l].copy_from_slice(chunk);
-        }
-        Ok(())
-    })
+    encode_with(
+        buf,
+        BROADCAST_ID,
+        ins::SYNC_WRITE,
+        2 + ids.len() * (l + 1),
+        |p| {
+            p[0] = address;
+            p[1] = len;
+            for (k, (&id, chunk)) in ids.iter().zip(data.chunks_exact(l)).enumerate() {
+                let o = 2 + k * (l + 1);
+                p[o] = id;
+                p[o + 1..o + 1 + l].copy_from_slice(chunk);
+            }
+            Ok(())
+        },
+    )
 }
 
 /// Bulk read (MX series on Protocol 1.0; the AX-12A does not have it): one reply per
@@ -189,7 +223,9 @@ pub fn encode_sync_write(buf: &mut [u8], address: u8, len: u8, ids: &[u8], data:
 /// As [`encode`]; an address or length above 255, no entries.
 pub fn encode_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Result<usize, CodecError> {
     if entries.is_empty() {
-        return Err(CodecError::InvalidArgument { reason: "bulk read needs at least one servo" });
+        return Err(CodecError::InvalidArgument {
+            reason: "bulk read needs at least one servo",
+        });
     }
     for e in entries {
         if e.address > 0xFF || e.len > 0xFF || e.len == 0 || e.id >= BROADCAST_ID {
@@ -198,15 +234,21 @@ pub fn encode_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Result<usi
             });
         }
     }
-    encode_with(buf, BROADCAST_ID, ins::BULK_READ, 1 + 3 * entries.len(), |p| {
-        p[0] = 0;
-        for (k, e) in entries.iter().enumerate() {
-            p[1 + 3 * k] = e.len as u8;
-            p[2 + 3 * k] = e.id;
-            p[3 + 3 * k] = e.address as u8;
-        }
-        Ok(())
-    })
+    encode_with(
+        buf,
+        BROADCAST_ID,
+        ins::BULK_READ,
+        1 + 3 * entries.len(),
+        |p| {
+            p[0] = 0;
+            for (k, e) in entries.iter().enumerate() {
+                p[1 + 3 * k] = e.len as u8;
+                p[2 + 3 * k] = e.id;
+                p[3 + 3 * k] = e.address as u8;
+            }
+            Ok(())
+        },
+    )
 }
 
 /// A status packet (what a servo sends): `error` is the [`error`] bitfield.
@@ -248,7 +290,12 @@ pub fn decode_frame(buf: &[u8]) -> Result<(Frame<'_>, usize), CodecError> {
     if computed != received {
         return Err(CodecError::Checksum { computed, received });
     }
-    let frame = Frame { id, instruction: buf[4], params: Params::plain(&buf[5..total - 1]), raw: &buf[..total] };
+    let frame = Frame {
+        id,
+        instruction: buf[4],
+        params: Params::plain(&buf[5..total - 1]),
+        raw: &buf[..total],
+    };
     Ok((frame, total))
 }
 
@@ -258,7 +305,15 @@ pub fn decode_frame(buf: &[u8]) -> Result<(Frame<'_>, usize), CodecError> {
 /// As [`decode_frame`].
 pub fn decode_status(buf: &[u8]) -> Result<(Status<'_>, usize), CodecError> {
     let (f, n) = decode_frame(buf)?;
-    Ok((Status { id: f.id, error: f.instruction, params: f.params, raw: f.raw }, n))
+    Ok((
+        Status {
+            id: f.id,
+            error: f.instruction,
+            params: f.params,
+            raw: f.raw,
+        },
+        n,
+    ))
 }
 
 /// Where the next packet header can start in `buf` (`FF FF` not followed by `FF`).
@@ -279,7 +334,10 @@ mod tests {
     use super::*;
 
     fn hex(s: &str) -> Vec<u8> {
-        (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+        (0..s.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+            .collect()
     }
 
     #[test]
@@ -291,17 +349,27 @@ mod tests {
         // The reply: temperature 0x20 = 32 degrees.
         let reply = hex("FFFF01030020DB");
         let (s, used) = decode_status(&reply).unwrap();
-        assert_eq!((s.id, s.error, s.params.as_slice().unwrap(), used), (1, 0, &[0x20u8][..], 7));
+        assert_eq!(
+            (s.id, s.error, s.params.as_slice().unwrap(), used),
+            (1, 0, &[0x20u8][..], 7)
+        );
     }
 
     #[test]
     fn e_manual_sync_write_example() {
         // e-manual: sync write goal position + speed of 4 servos.
         let ids = [0u8, 1, 2, 3];
-        let data = [0x10, 0x00, 0x50, 0x01, 0x20, 0x02, 0x60, 0x03, 0x30, 0x00, 0x70, 0x01, 0x20, 0x02, 0x80, 0x03];
+        let data = [
+            0x10, 0x00, 0x50, 0x01, 0x20, 0x02, 0x60, 0x03, 0x30, 0x00, 0x70, 0x01, 0x20, 0x02,
+            0x80, 0x03,
+        ];
         let mut b = [0u8; 64];
         let n = encode_sync_write(&mut b, 0x1E, 4, &ids, &data).unwrap();
-        let expect = hex("FFFFFE1883 1E04 0010005001 0120026003 0230007001 0320028003 12".replace(' ', "").as_str());
+        let expect = hex(
+            "FFFFFE1883 1E04 0010005001 0120026003 0230007001 0320028003 12"
+                .replace(' ', "")
+                .as_str(),
+        );
         assert_eq!(&b[..n], &expect[..]);
     }
 
@@ -309,9 +377,15 @@ mod tests {
     fn bad_checksum_and_garbage() {
         let mut p = hex("FFFF01030020DB");
         p[5] ^= 1;
-        assert!(matches!(decode_status(&p), Err(CodecError::Checksum { .. })));
+        assert!(matches!(
+            decode_status(&p),
+            Err(CodecError::Checksum { .. })
+        ));
         assert_eq!(decode_status(&[0x00, 0xFF]), Err(CodecError::BadHeader));
-        assert!(matches!(decode_status(&[0xFF, 0xFF, 0x01]), Err(CodecError::Incomplete { .. })));
+        assert!(matches!(
+            decode_status(&[0xFF, 0xFF, 0x01]),
+            Err(CodecError::Incomplete { .. })
+        ));
         assert_eq!(find_header(&[0, 0xFF, 0xFF, 0xFF, 1]), Some(2));
     }
 }

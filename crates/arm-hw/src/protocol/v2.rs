@@ -11,8 +11,8 @@
 //! ```
 
 use super::{
-    BROADCAST_ID, BulkReadEntry, BulkWriteEntry, CodecError, Frame, Params, Status, instruction as ins,
-    stuff_step,
+    BROADCAST_ID, BulkReadEntry, BulkWriteEntry, CodecError, Frame, Params, Status,
+    instruction as ins, stuff_step,
 };
 
 /// The status error byte of Protocol 2.0: bit 7 is the hardware alert (read Hardware Error
@@ -57,7 +57,9 @@ pub fn crc16(bytes: &[u8]) -> u16 {
 
 fn check_id(id: u8) -> Result<(), CodecError> {
     if id > 252 && id != BROADCAST_ID {
-        Err(CodecError::InvalidArgument { reason: "servo ID must be 0..=252, or 254 for broadcast" })
+        Err(CodecError::InvalidArgument {
+            reason: "servo ID must be 0..=252, or 254 for broadcast",
+        })
     } else {
         Ok(())
     }
@@ -78,7 +80,10 @@ impl Writer<'_> {
         let slot = self
             .buf
             .get_mut(self.pos)
-            .ok_or(CodecError::BufferTooSmall { needed: self.pos + 3, available })?;
+            .ok_or(CodecError::BufferTooSmall {
+                needed: self.pos + 3,
+                available,
+            })?;
         *slot = b;
         self.pos += 1;
         if self.stuff {
@@ -88,7 +93,10 @@ impl Writer<'_> {
                 let slot = self
                     .buf
                     .get_mut(self.pos)
-                    .ok_or(CodecError::BufferTooSmall { needed: self.pos + 3, available })?;
+                    .ok_or(CodecError::BufferTooSmall {
+                        needed: self.pos + 3,
+                        available,
+                    })?;
                 *slot = 0xFD;
                 self.pos += 1;
             }
@@ -114,19 +122,33 @@ fn encode_with(
 ) -> Result<usize, CodecError> {
     check_id(id)?;
     if buf.len() < OVERHEAD {
-        return Err(CodecError::BufferTooSmall { needed: OVERHEAD, available: buf.len() });
+        return Err(CodecError::BufferTooSmall {
+            needed: OVERHEAD,
+            available: buf.len(),
+        });
     }
     buf[..4].copy_from_slice(&HEADER);
     buf[4] = id;
     buf[7] = inst;
-    let mut w = Writer { buf, pos: 8, m: 0, stuff };
+    let mut w = Writer {
+        buf,
+        pos: 8,
+        m: 0,
+        stuff,
+    };
     fill(&mut w)?;
     let pos = w.pos;
     let len = pos - 8 + 3;
-    let len16 = u16::try_from(len).map_err(|_| CodecError::TooLong { len: pos - 8, max: 65532 })?;
+    let len16 = u16::try_from(len).map_err(|_| CodecError::TooLong {
+        len: pos - 8,
+        max: 65532,
+    })?;
     let total = pos + 2;
     if buf.len() < total {
-        return Err(CodecError::BufferTooSmall { needed: total, available: buf.len() });
+        return Err(CodecError::BufferTooSmall {
+            needed: total,
+            available: buf.len(),
+        });
     }
     buf[5..7].copy_from_slice(&len16.to_le_bytes());
     let crc = crc16(&buf[..pos]);
@@ -147,7 +169,12 @@ pub fn encode(buf: &mut [u8], id: u8, inst: u8, params: &[u8]) -> Result<usize, 
 ///
 /// # Errors
 /// As [`encode`].
-pub fn encode_unstuffed(buf: &mut [u8], id: u8, inst: u8, params: &[u8]) -> Result<usize, CodecError> {
+pub fn encode_unstuffed(
+    buf: &mut [u8],
+    id: u8,
+    inst: u8,
+    params: &[u8],
+) -> Result<usize, CodecError> {
     encode_with(buf, id, inst, false, |w| w.put_all(params))
 }
 
@@ -170,9 +197,17 @@ pub fn encode_read(buf: &mut [u8], id: u8, address: u16, len: u16) -> Result<usi
     })
 }
 
-fn encode_addr_data(buf: &mut [u8], id: u8, inst: u8, address: u16, data: &[u8]) -> Result<usize, CodecError> {
+fn encode_addr_data(
+    buf: &mut [u8],
+    id: u8,
+    inst: u8,
+    address: u16,
+    data: &[u8],
+) -> Result<usize, CodecError> {
     if data.is_empty() {
-        return Err(CodecError::InvalidArgument { reason: "a write needs at least one data byte" });
+        return Err(CodecError::InvalidArgument {
+            reason: "a write needs at least one data byte",
+        });
     }
     encode_with(buf, id, inst, true, |w| {
         w.put_u16(address)?;
@@ -184,7 +219,12 @@ fn encode_addr_data(buf: &mut [u8], id: u8, inst: u8, address: u16, data: &[u8])
 ///
 /// # Errors
 /// As [`encode`]; empty data.
-pub fn encode_write(buf: &mut [u8], id: u8, address: u16, data: &[u8]) -> Result<usize, CodecError> {
+pub fn encode_write(
+    buf: &mut [u8],
+    id: u8,
+    address: u16,
+    data: &[u8],
+) -> Result<usize, CodecError> {
     encode_addr_data(buf, id, ins::WRITE, address, data)
 }
 
@@ -192,7 +232,12 @@ pub fn encode_write(buf: &mut [u8], id: u8, address: u16, data: &[u8]) -> Result
 ///
 /// # Errors
 /// As [`encode_write`].
-pub fn encode_reg_write(buf: &mut [u8], id: u8, address: u16, data: &[u8]) -> Result<usize, CodecError> {
+pub fn encode_reg_write(
+    buf: &mut [u8],
+    id: u8,
+    address: u16,
+    data: &[u8],
+) -> Result<usize, CodecError> {
     encode_addr_data(buf, id, ins::REG_WRITE, address, data)
 }
 
@@ -211,7 +256,9 @@ pub fn encode_action(buf: &mut [u8], id: u8) -> Result<usize, CodecError> {
 /// As [`encode`]; another mode.
 pub fn encode_factory_reset(buf: &mut [u8], id: u8, mode: u8) -> Result<usize, CodecError> {
     if !matches!(mode, 0xFF | 0x01 | 0x02) {
-        return Err(CodecError::InvalidArgument { reason: "factory reset mode must be 0xFF, 0x01 or 0x02" });
+        return Err(CodecError::InvalidArgument {
+            reason: "factory reset mode must be 0xFF, 0x01 or 0x02",
+        });
     }
     encode(buf, id, ins::FACTORY_RESET, &[mode])
 }
@@ -234,15 +281,25 @@ pub fn encode_clear(buf: &mut [u8], id: u8, params: &[u8; 5]) -> Result<usize, C
 
 fn check_ids(ids: &[u8]) -> Result<(), CodecError> {
     if ids.is_empty() || ids.iter().any(|&id| id > 252) {
-        return Err(CodecError::InvalidArgument { reason: "give at least one servo ID, each 0..=252" });
+        return Err(CodecError::InvalidArgument {
+            reason: "give at least one servo ID, each 0..=252",
+        });
     }
     Ok(())
 }
 
-fn encode_sync_read_inst(buf: &mut [u8], inst: u8, address: u16, len: u16, ids: &[u8]) -> Result<usize, CodecError> {
+fn encode_sync_read_inst(
+    buf: &mut [u8],
+    inst: u8,
+    address: u16,
+    len: u16,
+    ids: &[u8],
+) -> Result<usize, CodecError> {
     check_ids(ids)?;
     if len == 0 {
-        return Err(CodecError::InvalidArgument { reason: "sync read length must be > 0" });
+        return Err(CodecError::InvalidArgument {
+            reason: "sync read length must be > 0",
+        });
     }
     encode_with(buf, BROADCAST_ID, inst, true, |w| {
         w.put_u16(address)?;
@@ -256,7 +313,12 @@ fn encode_sync_read_inst(buf: &mut [u8], inst: u8, address: u16, len: u16, ids: 
 ///
 /// # Errors
 /// As [`encode`]; no IDs, `len` 0.
-pub fn encode_sync_read(buf: &mut [u8], address: u16, len: u16, ids: &[u8]) -> Result<usize, CodecError> {
+pub fn encode_sync_read(
+    buf: &mut [u8],
+    address: u16,
+    len: u16,
+    ids: &[u8],
+) -> Result<usize, CodecError> {
     encode_sync_read_inst(buf, ins::SYNC_READ, address, len, ids)
 }
 
@@ -265,7 +327,12 @@ pub fn encode_sync_read(buf: &mut [u8], address: u16, len: u16, ids: &[u8]) -> R
 ///
 /// # Errors
 /// As [`encode_sync_read`].
-pub fn encode_fast_sync_read(buf: &mut [u8], address: u16, len: u16, ids: &[u8]) -> Result<usize, CodecError> {
+pub fn encode_fast_sync_read(
+    buf: &mut [u8],
+    address: u16,
+    len: u16,
+    ids: &[u8],
+) -> Result<usize, CodecError> {
     encode_sync_read_inst(buf, ins::FAST_SYNC_READ, address, len, ids)
 }
 
@@ -284,7 +351,9 @@ pub fn encode_sync_write(
     check_ids(ids)?;
     let l = usize::from(len);
     if l == 0 || data.len() != ids.len() * l {
-        return Err(CodecError::InvalidArgument { reason: "sync write needs len > 0 and ids.len() * len data bytes" });
+        return Err(CodecError::InvalidArgument {
+            reason: "sync write needs len > 0 and ids.len() * len data bytes",
+        });
     }
     encode_with(buf, BROADCAST_ID, ins::SYNC_WRITE, true, |w| {
         w.put_u16(address)?;
@@ -297,9 +366,15 @@ pub fn encode_sync_write(
     })
 }
 
-fn encode_bulk_read_inst(buf: &mut [u8], inst: u8, entries: &[BulkReadEntry]) -> Result<usize, CodecError> {
+fn encode_bulk_read_inst(
+    buf: &mut [u8],
+    inst: u8,
+    entries: &[BulkReadEntry],
+) -> Result<usize, CodecError> {
     if entries.is_empty() || entries.iter().any(|e| e.id > 252 || e.len == 0) {
-        return Err(CodecError::InvalidArgument { reason: "bulk read needs servos with IDs 0..=252 and lengths > 0" });
+        return Err(CodecError::InvalidArgument {
+            reason: "bulk read needs servos with IDs 0..=252 and lengths > 0",
+        });
     }
     encode_with(buf, BROADCAST_ID, inst, true, |w| {
         for e in entries {
@@ -323,7 +398,10 @@ pub fn encode_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Result<usi
 ///
 /// # Errors
 /// As [`encode_bulk_read`].
-pub fn encode_fast_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Result<usize, CodecError> {
+pub fn encode_fast_bulk_read(
+    buf: &mut [u8],
+    entries: &[BulkReadEntry],
+) -> Result<usize, CodecError> {
     encode_bulk_read_inst(buf, ins::FAST_BULK_READ, entries)
 }
 
@@ -331,9 +409,18 @@ pub fn encode_fast_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Resul
 ///
 /// # Errors
 /// As [`encode`]; no entries, an ID above 252, empty or over-long data.
-pub fn encode_bulk_write(buf: &mut [u8], entries: &[BulkWriteEntry<'_>]) -> Result<usize, CodecError> {
-    if entries.is_empty() || entries.iter().any(|e| e.id > 252 || e.data.is_empty() || e.data.len() > 0xFFFF) {
-        return Err(CodecError::InvalidArgument { reason: "bulk write needs servos with IDs 0..=252 and 1..=65535 data bytes" });
+pub fn encode_bulk_write(
+    buf: &mut [u8],
+    entries: &[BulkWriteEntry<'_>],
+) -> Result<usize, CodecError> {
+    if entries.is_empty()
+        || entries
+            .iter()
+            .any(|e| e.id > 252 || e.data.is_empty() || e.data.len() > 0xFFFF)
+    {
+        return Err(CodecError::InvalidArgument {
+            reason: "bulk write needs servos with IDs 0..=252 and 1..=65535 data bytes",
+        });
     }
     encode_with(buf, BROADCAST_ID, ins::BULK_WRITE, true, |w| {
         for e in entries {
@@ -374,19 +461,28 @@ impl<'b> FastStatusWriter<'b> {
     /// [`CodecError::BufferTooSmall`], [`CodecError::TooLong`], `count` 0.
     pub fn new(buf: &'b mut [u8], count: usize, data_total: usize) -> Result<Self, CodecError> {
         if count == 0 {
-            return Err(CodecError::InvalidArgument { reason: "a fast reply needs at least one servo" });
+            return Err(CodecError::InvalidArgument {
+                reason: "a fast reply needs at least one servo",
+            });
         }
         let len = 1 + 4 * count + data_total;
         let len16 = u16::try_from(len).map_err(|_| CodecError::TooLong { len, max: 65535 })?;
         let total = 7 + len;
         if buf.len() < total {
-            return Err(CodecError::BufferTooSmall { needed: total, available: buf.len() });
+            return Err(CodecError::BufferTooSmall {
+                needed: total,
+                available: buf.len(),
+            });
         }
         buf[..4].copy_from_slice(&HEADER);
         buf[4] = BROADCAST_ID;
         buf[5..7].copy_from_slice(&len16.to_le_bytes());
         buf[7] = ins::STATUS;
-        Ok(FastStatusWriter { buf, pos: FAST_FIRST_OFFSET, total })
+        Ok(FastStatusWriter {
+            buf,
+            pos: FAST_FIRST_OFFSET,
+            total,
+        })
     }
 
     /// Append one servo's block.
@@ -396,7 +492,9 @@ impl<'b> FastStatusWriter<'b> {
     pub fn push(&mut self, id: u8, error: u8, data: &[u8]) -> Result<(), CodecError> {
         let end = self.pos + 2 + data.len() + 2;
         if end > self.total {
-            return Err(CodecError::InvalidArgument { reason: "fast reply block larger than announced" });
+            return Err(CodecError::InvalidArgument {
+                reason: "fast reply block larger than announced",
+            });
         }
         self.buf[self.pos] = error;
         self.buf[self.pos + 1] = id;
@@ -419,7 +517,9 @@ impl<'b> FastStatusWriter<'b> {
     /// [`CodecError::InvalidArgument`] if fewer bytes were pushed than announced.
     pub fn finish(self) -> Result<usize, CodecError> {
         if self.pos != self.total {
-            return Err(CodecError::InvalidArgument { reason: "fast reply shorter than announced" });
+            return Err(CodecError::InvalidArgument {
+                reason: "fast reply shorter than announced",
+            });
         }
         Ok(self.total)
     }
@@ -443,12 +543,18 @@ pub struct FastEntry<'a> {
 /// # Errors
 /// [`CodecError::Incomplete`] if the packet ends early, [`CodecError::Crc`] on a bad
 /// block CRC, [`CodecError::NotStatus`] for another packet kind.
-pub fn decode_fast_entry(packet: &[u8], offset: usize, data_len: usize) -> Result<(FastEntry<'_>, usize), CodecError> {
+pub fn decode_fast_entry(
+    packet: &[u8],
+    offset: usize,
+    data_len: usize,
+) -> Result<(FastEntry<'_>, usize), CodecError> {
     if packet.len() < FAST_FIRST_OFFSET || packet[..4] != HEADER {
         return Err(CodecError::BadHeader);
     }
     if packet[7] != ins::STATUS {
-        return Err(CodecError::NotStatus { instruction: packet[7] });
+        return Err(CodecError::NotStatus {
+            instruction: packet[7],
+        });
     }
     let end = offset.saturating_add(4).saturating_add(data_len);
     if offset < FAST_FIRST_OFFSET || end > packet.len() {
@@ -459,7 +565,14 @@ pub fn decode_fast_entry(packet: &[u8], offset: usize, data_len: usize) -> Resul
     if computed != received {
         return Err(CodecError::Crc { computed, received });
     }
-    Ok((FastEntry { error: packet[offset], id: packet[offset + 1], data: &packet[offset + 2..end - 2] }, end))
+    Ok((
+        FastEntry {
+            error: packet[offset],
+            id: packet[offset + 1],
+            data: &packet[offset + 2..end - 2],
+        },
+        end,
+    ))
 }
 
 /// Decode the packet at the start of `buf`; returns it and its length in bytes.
@@ -492,7 +605,12 @@ pub fn decode_frame(buf: &[u8]) -> Result<(Frame<'_>, usize), CodecError> {
     if computed != received {
         return Err(CodecError::Crc { computed, received });
     }
-    let frame = Frame { id, instruction: buf[7], params: Params::stuffed(&buf[8..total - 2]), raw: &buf[..total] };
+    let frame = Frame {
+        id,
+        instruction: buf[7],
+        params: Params::stuffed(&buf[8..total - 2]),
+        raw: &buf[..total],
+    };
     Ok((frame, total))
 }
 
@@ -503,10 +621,25 @@ pub fn decode_frame(buf: &[u8]) -> Result<(Frame<'_>, usize), CodecError> {
 pub fn decode_status(buf: &[u8]) -> Result<(Status<'_>, usize), CodecError> {
     let (f, n) = decode_frame(buf)?;
     if f.instruction != ins::STATUS {
-        return Err(CodecError::NotStatus { instruction: f.instruction });
+        return Err(CodecError::NotStatus {
+            instruction: f.instruction,
+        });
     }
-    let error = f.params.raw().first().copied().ok_or(CodecError::BadLength { len: 3 })?;
-    Ok((Status { id: f.id, error, params: f.params.skip(1), raw: f.raw }, n))
+    let error = f
+        .params
+        .raw()
+        .first()
+        .copied()
+        .ok_or(CodecError::BadLength { len: 3 })?;
+    Ok((
+        Status {
+            id: f.id,
+            error,
+            params: f.params.skip(1),
+            raw: f.raw,
+        },
+        n,
+    ))
 }
 
 /// Where the next packet header can start in `buf` (`FF FF FD 00`, or a prefix of it at
@@ -534,7 +667,10 @@ mod tests {
         let (f, _) = decode_frame(&b[..n]).unwrap();
         let mut out = [0u8; 32];
         let k = f.params.copy_to(&mut out).unwrap();
-        assert_eq!(&out[..k], &[116, 0, 0xFF, 0xFF, 0xFD, 0x00, 0xFF, 0xFF, 0xFD, 0xFD, 0x01]);
+        assert_eq!(
+            &out[..k],
+            &[116, 0, 0xFF, 0xFF, 0xFD, 0x00, 0xFF, 0xFF, 0xFD, 0xFD, 0x01]
+        );
         assert!(!f.params.sent_unstuffed());
 
         let n = encode_unstuffed(&mut b, 3, ins::WRITE, &[116, 0, 0xFF, 0xFF, 0xFD, 0x00]).unwrap();
@@ -556,9 +692,15 @@ mod tests {
         let (e1, next) = decode_fast_entry(f.raw, FAST_FIRST_OFFSET, 4).unwrap();
         let (e2, end) = decode_fast_entry(f.raw, next, 4).unwrap();
         assert_eq!((e1.id, e1.error, e1.data), (1, 0, &[1u8, 2, 3, 4][..]));
-        assert_eq!((e2.id, e2.error, e2.data, end), (2, 0x80, &[5u8, 6, 7, 8][..], n));
+        assert_eq!(
+            (e2.id, e2.error, e2.data, end),
+            (2, 0x80, &[5u8, 6, 7, 8][..], n)
+        );
         let mut bad = b;
         bad[10] ^= 0x40;
-        assert!(matches!(decode_fast_entry(&bad[..n], FAST_FIRST_OFFSET, 4), Err(CodecError::Crc { .. })));
+        assert!(matches!(
+            decode_fast_entry(&bad[..n], FAST_FIRST_OFFSET, 4),
+            Err(CodecError::Crc { .. })
+        ));
     }
 }

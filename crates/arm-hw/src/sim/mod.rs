@@ -297,9 +297,12 @@ impl ServoBus {
     pub fn place(&mut self, q: &Joints) {
         let Some(m) = self.mount else { return };
         for j in 0..4 {
-            let Some(s) = self.servos.iter_mut().find(|s| s.id() == m.ids[j]) else { continue };
+            let Some(s) = self.servos.iter_mut().find(|s| s.id() == m.ids[j]) else {
+                continue;
+            };
             let model = s.model();
-            let ticks = m.centre_ticks[j] + m.directions[j] * (q[j] - m.q_centre[j]) / model.rad_per_tick();
+            let ticks =
+                m.centre_ticks[j] + m.directions[j] * (q[j] - m.q_centre[j]) / model.rad_per_tick();
             let roles = model.roles();
             let te = s.get(&roles.torque_enable);
             s.set(&roles.torque_enable, 0);
@@ -319,7 +322,8 @@ impl ServoBus {
                 all = false;
                 continue;
             };
-            let ticks = m.centre_ticks[j] + m.directions[j] * (q[j] - m.q_centre[j]) / s.model().rad_per_tick();
+            let ticks = m.centre_ticks[j]
+                + m.directions[j] * (q[j] - m.q_centre[j]) / s.model().rad_per_tick();
             all &= s.move_by_hand(ticks);
         }
         all
@@ -332,7 +336,10 @@ impl ServoBus {
         let mut q = Joints::zeros();
         for j in 0..4 {
             let s = self.servos.iter().find(|s| s.id() == m.ids[j])?;
-            q[j] = m.q_centre[j] + m.directions[j] * (s.position_ticks() - m.centre_ticks[j]) * s.model().rad_per_tick();
+            q[j] = m.q_centre[j]
+                + m.directions[j]
+                    * (s.position_ticks() - m.centre_ticks[j])
+                    * s.model().rad_per_tick();
         }
         Some(q)
     }
@@ -389,11 +396,14 @@ impl ServoBus {
     }
 
     fn corrupt_byte(&mut self, b: u8) -> Option<u8> {
-        if self.faults.drop_byte > 0.0 && self.rng.random_bool(self.faults.drop_byte.clamp(0.0, 1.0)) {
+        if self.faults.drop_byte > 0.0
+            && self.rng.random_bool(self.faults.drop_byte.clamp(0.0, 1.0))
+        {
             self.stats.dropped_bytes += 1;
             return None;
         }
-        if self.faults.flip_bit > 0.0 && self.rng.random_bool(self.faults.flip_bit.clamp(0.0, 1.0)) {
+        if self.faults.flip_bit > 0.0 && self.rng.random_bool(self.faults.flip_bit.clamp(0.0, 1.0))
+        {
             self.stats.flipped_bits += 1;
             return Some(b ^ (1 << self.rng.random_range(0..8)));
         }
@@ -450,12 +460,22 @@ impl ServoBus {
     }
 
     fn servo_index(&self, id: u8, now: f64) -> Option<usize> {
-        self.servos.iter().position(|s| s.id() == id && !s.is_deaf(now))
+        self.servos
+            .iter()
+            .position(|s| s.id() == id && !s.is_deaf(now))
     }
 
     /// Queue a status packet from servo `k` starting no earlier than `*t`; advances `*t` to
     /// the end of it.
-    fn send_status(&mut self, k: usize, error: u8, data: &[u8], t: &mut f64, baud: u32, out: &mut Vec<(f64, u8)>) {
+    fn send_status(
+        &mut self,
+        k: usize,
+        error: u8,
+        data: &[u8],
+        t: &mut f64,
+        baud: u32,
+        out: &mut Vec<(f64, u8)>,
+    ) {
         let mut reply = std::mem::take(&mut self.reply);
         let (id, err) = {
             let s = &mut self.servos[k];
@@ -477,11 +497,16 @@ impl ServoBus {
     }
 
     fn inject_alarms(&mut self, k: usize) {
-        if self.faults.overload > 0.0 && self.rng.random_bool(self.faults.overload.clamp(0.0, 1.0)) {
+        if self.faults.overload > 0.0 && self.rng.random_bool(self.faults.overload.clamp(0.0, 1.0))
+        {
             self.servos[k].raise(Alarm::Overload);
             self.stats.injected_alarms += 1;
         }
-        if self.faults.overheating > 0.0 && self.rng.random_bool(self.faults.overheating.clamp(0.0, 1.0)) {
+        if self.faults.overheating > 0.0
+            && self
+                .rng
+                .random_bool(self.faults.overheating.clamp(0.0, 1.0))
+        {
             self.servos[k].raise(Alarm::Overheating);
             self.stats.injected_alarms += 1;
         }
@@ -491,12 +516,18 @@ impl ServoBus {
     fn emit(&mut self, bytes: &[u8], start: f64, baud: u32, out: &mut Vec<(f64, u8)>) -> f64 {
         let byte_s = 10.0 / f64::from(baud.max(1));
         let end = start + byte_s * bytes.len() as f64;
-        if self.faults.missing_reply > 0.0 && self.rng.random_bool(self.faults.missing_reply.clamp(0.0, 1.0)) {
+        if self.faults.missing_reply > 0.0
+            && self
+                .rng
+                .random_bool(self.faults.missing_reply.clamp(0.0, 1.0))
+        {
             self.stats.missing_replies += 1;
             return end;
         }
         let mut delay = 0.0;
-        if self.faults.late_reply > 0.0 && self.rng.random_bool(self.faults.late_reply.clamp(0.0, 1.0)) {
+        if self.faults.late_reply > 0.0
+            && self.rng.random_bool(self.faults.late_reply.clamp(0.0, 1.0))
+        {
             self.stats.late_replies += 1;
             delay = self.faults.late_by_s;
         }
@@ -512,7 +543,11 @@ impl ServoBus {
         let srl = self.servos[k].status_return_level();
         match inst {
             ins::PING => true,
-            ins::READ | ins::SYNC_READ | ins::BULK_READ | ins::FAST_SYNC_READ | ins::FAST_BULK_READ => srl >= 1,
+            ins::READ
+            | ins::SYNC_READ
+            | ins::BULK_READ
+            | ins::FAST_SYNC_READ
+            | ins::FAST_BULK_READ => srl >= 1,
             _ => srl >= 2,
         }
     }
@@ -538,7 +573,15 @@ impl ServoBus {
         }
     }
 
-    fn execute(&mut self, id: u8, inst: u8, p: &[u8], t_end: f64, baud: u32, out: &mut Vec<(f64, u8)>) {
+    fn execute(
+        &mut self,
+        id: u8,
+        inst: u8,
+        p: &[u8],
+        t_end: f64,
+        baud: u32,
+        out: &mut Vec<(f64, u8)>,
+    ) {
         let now = t_end;
         let mut t = t_end;
         let broadcast = id == BROADCAST_ID;
@@ -549,7 +592,9 @@ impl ServoBus {
                     if !v2p {
                         return;
                     }
-                    let mut ks: Vec<usize> = (0..self.servos.len()).filter(|&k| !self.servos[k].is_deaf(now)).collect();
+                    let mut ks: Vec<usize> = (0..self.servos.len())
+                        .filter(|&k| !self.servos[k].is_deaf(now))
+                        .collect();
                     ks.sort_by_key(|&k| self.servos[k].id());
                     ks
                 } else {
@@ -571,15 +616,18 @@ impl ServoBus {
                 if broadcast {
                     return;
                 }
-                let Some(k) = self.servo_index(id, now) else { return };
+                let Some(k) = self.servo_index(id, now) else {
+                    return;
+                };
                 if !self.replies_to(k, inst) {
                     return;
                 }
                 let parsed = match self.protocol {
                     Protocol::V1 if p.len() == 2 => Some((u16::from(p[0]), u16::from(p[1]))),
-                    Protocol::V2 if p.len() == 4 => {
-                        Some((u16::from_le_bytes([p[0], p[1]]), u16::from_le_bytes([p[2], p[3]])))
-                    }
+                    Protocol::V2 if p.len() == 4 => Some((
+                        u16::from_le_bytes([p[0], p[1]]),
+                        u16::from_le_bytes([p[2], p[3]]),
+                    )),
                     _ => None,
                 };
                 let Some((a, l)) = parsed else {
@@ -594,10 +642,14 @@ impl ServoBus {
                 }
             }
             ins::WRITE | ins::REG_WRITE => {
-                let Some((a, skip)) = self.addr_len(p) else { return };
+                let Some((a, skip)) = self.addr_len(p) else {
+                    return;
+                };
                 let data = &p[skip..];
                 let targets: Vec<usize> = if broadcast {
-                    (0..self.servos.len()).filter(|&k| !self.servos[k].is_deaf(now)).collect()
+                    (0..self.servos.len())
+                        .filter(|&k| !self.servos[k].is_deaf(now))
+                        .collect()
                 } else {
                     self.servo_index(id, now).into_iter().collect()
                 };
@@ -617,7 +669,9 @@ impl ServoBus {
             }
             ins::ACTION => {
                 let targets: Vec<usize> = if broadcast {
-                    (0..self.servos.len()).filter(|&k| !self.servos[k].is_deaf(now)).collect()
+                    (0..self.servos.len())
+                        .filter(|&k| !self.servos[k].is_deaf(now))
+                        .collect()
                 } else {
                     self.servo_index(id, now).into_iter().collect()
                 };
@@ -629,7 +683,9 @@ impl ServoBus {
                 }
             }
             ins::REBOOT | ins::FACTORY_RESET | ins::CLEAR => {
-                let Some(k) = self.servo_index(id, now) else { return };
+                let Some(k) = self.servo_index(id, now) else {
+                    return;
+                };
                 if !v2p && inst != ins::FACTORY_RESET {
                     // The AX-12A has neither Reboot nor Clear.
                     self.send_status(k, v1::error::INSTRUCTION, &[], &mut t, baud, out);
@@ -649,10 +705,16 @@ impl ServoBus {
                 }
             }
             ins::SYNC_WRITE => {
-                let Some((a, skip)) = self.addr_len(p) else { return };
+                let Some((a, skip)) = self.addr_len(p) else {
+                    return;
+                };
                 let (l, hdr) = match self.protocol {
                     Protocol::V1 => (p.get(1).map(|&l| usize::from(l)), 2),
-                    Protocol::V2 => (p.get(2..4).map(|b| usize::from(u16::from_le_bytes([b[0], b[1]]))), 4),
+                    Protocol::V2 => (
+                        p.get(2..4)
+                            .map(|b| usize::from(u16::from_le_bytes([b[0], b[1]]))),
+                        4,
+                    ),
                 };
                 let _ = skip;
                 let Some(l) = l else { return };
@@ -670,8 +732,14 @@ impl ServoBus {
             ins::BULK_WRITE if v2p => {
                 let mut rest = p;
                 while rest.len() >= 5 {
-                    let (bid, a, l) = (rest[0], u16::from_le_bytes([rest[1], rest[2]]), usize::from(u16::from_le_bytes([rest[3], rest[4]])));
-                    let Some(data) = rest.get(5..5 + l) else { return };
+                    let (bid, a, l) = (
+                        rest[0],
+                        u16::from_le_bytes([rest[1], rest[2]]),
+                        usize::from(u16::from_le_bytes([rest[3], rest[4]])),
+                    );
+                    let Some(data) = rest.get(5..5 + l) else {
+                        return;
+                    };
                     if let Some(k) = self.servo_index(bid, now) {
                         if self.servos[k].write(a, data).is_ok() {
                             self.note_goal_write(k, a, l);
@@ -692,7 +760,13 @@ impl ServoBus {
             ins::BULK_READ | ins::FAST_BULK_READ if v2p => {
                 let reqs: Vec<(u8, u16, u16)> = p
                     .chunks_exact(5)
-                    .map(|c| (c[0], u16::from_le_bytes([c[1], c[2]]), u16::from_le_bytes([c[3], c[4]])))
+                    .map(|c| {
+                        (
+                            c[0],
+                            u16::from_le_bytes([c[1], c[2]]),
+                            u16::from_le_bytes([c[3], c[4]]),
+                        )
+                    })
                     .collect();
                 self.multi_read(&reqs, inst == ins::FAST_BULK_READ, now, &mut t, baud, out);
             }
@@ -700,17 +774,33 @@ impl ServoBus {
                 if broadcast {
                     return;
                 }
-                let Some(k) = self.servo_index(id, now) else { return };
-                let e = if v2p { v2::error::INSTRUCTION } else { v1::error::INSTRUCTION };
+                let Some(k) = self.servo_index(id, now) else {
+                    return;
+                };
+                let e = if v2p {
+                    v2::error::INSTRUCTION
+                } else {
+                    v1::error::INSTRUCTION
+                };
                 self.send_status(k, e, &[], &mut t, baud, out);
             }
         }
     }
 
-    fn multi_read(&mut self, reqs: &[(u8, u16, u16)], fast: bool, now: f64, t: &mut f64, baud: u32, out: &mut Vec<(f64, u8)>) {
+    fn multi_read(
+        &mut self,
+        reqs: &[(u8, u16, u16)],
+        fast: bool,
+        now: f64,
+        t: &mut f64,
+        baud: u32,
+        out: &mut Vec<(f64, u8)>,
+    ) {
         if !fast {
             for &(id, a, l) in reqs {
-                let Some(k) = self.servo_index(id, now) else { continue };
+                let Some(k) = self.servo_index(id, now) else {
+                    continue;
+                };
                 if !self.replies_to(k, ins::SYNC_READ) {
                     continue;
                 }
@@ -726,7 +816,9 @@ impl ServoBus {
         // the packet short where its block would be.
         let total: usize = reqs.iter().map(|r| usize::from(r.2)).sum();
         let mut buf = vec![0u8; 8 + 4 * reqs.len() + total + 2];
-        let Ok(mut w) = v2::FastStatusWriter::new(&mut buf, reqs.len(), total) else { return };
+        let Ok(mut w) = v2::FastStatusWriter::new(&mut buf, reqs.len(), total) else {
+            return;
+        };
         let mut first_delay = None;
         let mut cut = false;
         let mut ks = Vec::new();
@@ -786,7 +878,14 @@ impl SimTransport {
     /// Any simulated bus, the host at `baud`.
     #[must_use]
     pub fn new(bus: ServoBus, baud: u32) -> Self {
-        SimTransport { bus, now: 0.0, baud, rx: VecDeque::new(), out: Vec::new(), latency_s: 0.0 }
+        SimTransport {
+            bus,
+            now: 0.0,
+            baud,
+            rx: VecDeque::new(),
+            out: Vec::new(),
+            latency_s: 0.0,
+        }
     }
 
     /// The simulated servos (to inject faults, move the arm by hand, inspect).

@@ -52,7 +52,10 @@ pub struct PtyServer {
 
 impl std::fmt::Debug for PtyServer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PtyServer").field("path", &self.path).field("bus", &self.bus).finish_non_exhaustive()
+        f.debug_struct("PtyServer")
+            .field("path", &self.path)
+            .field("bus", &self.bus)
+            .finish_non_exhaustive()
     }
 }
 
@@ -63,17 +66,27 @@ impl PtyServer {
     /// [`PtyError::Setup`].
     pub fn open(mut bus: ServoBus) -> Result<Self, PtyError> {
         let setup = |op| move |source| PtyError::Setup { op, source };
-        let master = posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY).map_err(setup("posix_openpt"))?;
+        let master =
+            posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY).map_err(setup("posix_openpt"))?;
         grantpt(&master).map_err(setup("grantpt"))?;
         unlockpt(&master).map_err(setup("unlockpt"))?;
         let path = ptsname_r(&master).map_err(setup("ptsname"))?;
-        let slave = std::fs::OpenOptions::new().read(true).write(true).open(&path)?;
+        let slave = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)?;
         let mut t = tcgetattr(slave.as_fd()).map_err(setup("tcgetattr"))?;
         cfmakeraw(&mut t);
         tcsetattr(slave.as_fd(), SetArg::TCSANOW, &t).map_err(setup("tcsetattr"))?;
         // A client's write may reach us in pieces; only a long silence ends a packet.
         bus.set_idle_reset(0.05);
-        Ok(PtyServer { master, _slave: slave, path, bus, start: Instant::now() })
+        Ok(PtyServer {
+            master,
+            _slave: slave,
+            path,
+            bus,
+            start: Instant::now(),
+        })
     }
 
     /// The device path clients open (`/dev/pts/N`).
@@ -92,7 +105,11 @@ impl PtyServer {
     ///
     /// # Errors
     /// [`PtyError::Io`].
-    pub fn run(&mut self, stop: &AtomicBool, mut on_event: impl FnMut(ServeEvent)) -> Result<SimStats, PtyError> {
+    pub fn run(
+        &mut self,
+        stop: &AtomicBool,
+        mut on_event: impl FnMut(ServeEvent),
+    ) -> Result<SimStats, PtyError> {
         let mut buf = [0u8; 4096];
         let mut out = Vec::new();
         let mut reply = Vec::new();
@@ -101,7 +118,12 @@ impl PtyServer {
             let ready = {
                 let mut fds = [PollFd::new(self.master.as_fd(), PollFlags::POLLIN)];
                 match poll(&mut fds, PollTimeout::from(20u16)) {
-                    Ok(n) => n > 0 && fds[0].revents().is_some_and(|r| r.contains(PollFlags::POLLIN)),
+                    Ok(n) => {
+                        n > 0
+                            && fds[0]
+                                .revents()
+                                .is_some_and(|r| r.contains(PollFlags::POLLIN))
+                    }
                     Err(nix::Error::EINTR) => false,
                     Err(e) => return Err(PtyError::Io(e.into())),
                 }
@@ -113,7 +135,12 @@ impl PtyServer {
             }
             let n = match self.master.read(&mut buf) {
                 Ok(n) => n,
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted || e.kind() == std::io::ErrorKind::WouldBlock => continue,
+                Err(e)
+                    if e.kind() == std::io::ErrorKind::Interrupted
+                        || e.kind() == std::io::ErrorKind::WouldBlock =>
+                {
+                    continue;
+                }
                 Err(e) => return Err(e.into()),
             };
             if n == 0 {
@@ -121,7 +148,11 @@ impl PtyServer {
                 continue;
             }
             // The pseudo-terminal has no baud rate: listen at the servos' own.
-            let baud = self.bus.servos().first().map_or(1_000_000, super::SimServo::baud);
+            let baud = self
+                .bus
+                .servos()
+                .first()
+                .map_or(1_000_000, super::SimServo::baud);
             out.clear();
             self.bus.receive(&buf[..n], t, baud, &mut out);
             if !warned && self.bus.stats().unstuffed_packets > 0 {

@@ -125,7 +125,10 @@ impl SimServo {
     /// Its return delay, s.
     #[must_use]
     pub fn return_delay_s(&self) -> f64 {
-        f64::from(self.model.return_delay_us(self.get(&self.model.roles().return_delay))) * 1e-6
+        f64::from(
+            self.model
+                .return_delay_us(self.get(&self.model.roles().return_delay)),
+        ) * 1e-6
     }
 
     /// Its status return level (0 ping only, 1 reads too, 2 everything).
@@ -166,12 +169,24 @@ impl SimServo {
     /// setting says so (the default for overload and overheating).
     pub fn raise(&mut self, alarm: Alarm) {
         let (bit, shutdown) = match (self.model, alarm) {
-            (Model::Ax12a, Alarm::Overload) => (v1::error::OVERLOAD, self.get(&ax12a::SHUTDOWN) as u8),
-            (Model::Ax12a, Alarm::Overheating) => (v1::error::OVERHEATING, self.get(&ax12a::SHUTDOWN) as u8),
-            (Model::Ax12a, Alarm::InputVoltage) => (v1::error::INPUT_VOLTAGE, self.get(&ax12a::SHUTDOWN) as u8),
-            (Model::Xl430W250, Alarm::Overload) => (xl430::HW_OVERLOAD, self.get(&xl430::SHUTDOWN) as u8),
-            (Model::Xl430W250, Alarm::Overheating) => (xl430::HW_OVERHEATING, self.get(&xl430::SHUTDOWN) as u8),
-            (Model::Xl430W250, Alarm::InputVoltage) => (xl430::HW_INPUT_VOLTAGE, self.get(&xl430::SHUTDOWN) as u8),
+            (Model::Ax12a, Alarm::Overload) => {
+                (v1::error::OVERLOAD, self.get(&ax12a::SHUTDOWN) as u8)
+            }
+            (Model::Ax12a, Alarm::Overheating) => {
+                (v1::error::OVERHEATING, self.get(&ax12a::SHUTDOWN) as u8)
+            }
+            (Model::Ax12a, Alarm::InputVoltage) => {
+                (v1::error::INPUT_VOLTAGE, self.get(&ax12a::SHUTDOWN) as u8)
+            }
+            (Model::Xl430W250, Alarm::Overload) => {
+                (xl430::HW_OVERLOAD, self.get(&xl430::SHUTDOWN) as u8)
+            }
+            (Model::Xl430W250, Alarm::Overheating) => {
+                (xl430::HW_OVERHEATING, self.get(&xl430::SHUTDOWN) as u8)
+            }
+            (Model::Xl430W250, Alarm::InputVoltage) => {
+                (xl430::HW_INPUT_VOLTAGE, self.get(&xl430::SHUTDOWN) as u8)
+            }
         };
         self.hw_error |= bit;
         if shutdown & bit != 0 {
@@ -195,7 +210,14 @@ impl SimServo {
     pub fn status_error(&self, instruction_error: u8) -> u8 {
         match self.model.protocol() {
             Protocol::V1 => instruction_error | self.hw_error,
-            Protocol::V2 => instruction_error | if self.hw_error != 0 { v2::error::ALERT } else { 0 },
+            Protocol::V2 => {
+                instruction_error
+                    | if self.hw_error != 0 {
+                        v2::error::ALERT
+                    } else {
+                        0
+                    }
+            }
         }
     }
 
@@ -248,7 +270,11 @@ impl SimServo {
             }
             let v = mem_get(&scratch, r);
             if v < r.min || v > r.max {
-                return Err(if v2p { v2::error::DATA_RANGE } else { v1::error::RANGE });
+                return Err(if v2p {
+                    v2::error::DATA_RANGE
+                } else {
+                    v1::error::RANGE
+                });
             }
         }
         // Goal position inside the position limits.
@@ -261,12 +287,21 @@ impl SimServo {
             let wheel = !v2p && lo == 0 && hi == 0;
             let position_mode = v2p && self.get(&xl430::OPERATING_MODE) == 3;
             if (!v2p && !wheel || position_mode) && (goal < lo || goal > hi) {
-                return Err(if v2p { v2::error::DATA_LIMIT } else { v1::error::ANGLE_LIMIT });
+                return Err(if v2p {
+                    v2::error::DATA_LIMIT
+                } else {
+                    v1::error::ANGLE_LIMIT
+                });
             }
         }
         // X-series: torque cannot be enabled with a hardware error latched.
         let te = roles.torque_enable;
-        if v2p && self.hw_error != 0 && usize::from(te.address) >= usize::from(address) && usize::from(te.address) < end && mem_get(&scratch, &te) != 0 {
+        if v2p
+            && self.hw_error != 0
+            && usize::from(te.address) >= usize::from(address)
+            && usize::from(te.address) < end
+            && mem_get(&scratch, &te) != 0
+        {
             return Err(v2::error::RESULT_FAIL);
         }
         Ok(())
@@ -287,7 +322,10 @@ impl SimServo {
             // Re-enabling torque clears the AX-12A's latched overload/overheating shutdown.
             self.hw_error = 0;
         }
-        if !self.torque_on() && usize::from(te.address) >= a && usize::from(te.address) < a + data.len() {
+        if !self.torque_on()
+            && usize::from(te.address) >= a
+            && usize::from(te.address) < a + data.len()
+        {
             self.vel = 0.0;
         }
         Ok(())
@@ -365,7 +403,11 @@ impl SimServo {
         let stall = self.model.stall_torque_nm();
         match self.model {
             Model::Ax12a => {
-                let slope = 0.5 * f64::from(self.get(&ax12a::CW_COMPLIANCE_SLOPE) + self.get(&ax12a::CCW_COMPLIANCE_SLOPE));
+                let slope = 0.5
+                    * f64::from(
+                        self.get(&ax12a::CW_COMPLIANCE_SLOPE)
+                            + self.get(&ax12a::CCW_COMPLIANCE_SLOPE),
+                    );
                 stall / (slope.max(1.0) * self.model.rad_per_tick())
             }
             Model::Xl430W250 => {
@@ -398,7 +440,11 @@ impl SimServo {
             let accel = match self.model {
                 Model::Xl430W250 => {
                     let a = self.get(&xl430::PROFILE_ACCELERATION);
-                    if a == 0 { MAX_ACCEL } else { (f64::from(a) * 214.577 * core::f64::consts::TAU / 3600.0).min(MAX_ACCEL) }
+                    if a == 0 {
+                        MAX_ACCEL
+                    } else {
+                        (f64::from(a) * 214.577 * core::f64::consts::TAU / 3600.0).min(MAX_ACCEL)
+                    }
                 }
                 Model::Ax12a => MAX_ACCEL,
             };

@@ -12,12 +12,19 @@ use arm_hw::{Error, Transport};
 
 #[test]
 fn scan_finds_the_course_arm() {
-    for (protocol, model) in [(Protocol::V1, Model::Ax12a), (Protocol::V2, Model::Xl430W250)] {
+    for (protocol, model) in [
+        (Protocol::V1, Model::Ax12a),
+        (Protocol::V2, Model::Xl430W250),
+    ] {
         let mut bus = Bus::new(SimTransport::course_arm(protocol), protocol);
         let found = bus.scan(0..=10).unwrap();
         let ids: Vec<u8> = found.iter().map(|f| f.id).collect();
         assert_eq!(ids, [1, 2, 3, 4], "{protocol}");
-        assert!(found.iter().all(|f| f.model == Some(model) && f.baud == 1_000_000));
+        assert!(
+            found
+                .iter()
+                .all(|f| f.model == Some(model) && f.baud == 1_000_000)
+        );
     }
     let mut bus = Bus::new(SimTransport::course_arm(Protocol::V2), Protocol::V2);
     let pings = bus.broadcast_ping().unwrap();
@@ -29,7 +36,10 @@ fn timeout_is_computed_from_the_wire() {
     let bus = Bus::with_config(
         SimTransport::course_arm(Protocol::V1),
         Protocol::V1,
-        BusConfig { margin: Duration::ZERO, ..BusConfig::default() },
+        BusConfig {
+            margin: Duration::ZERO,
+            ..BusConfig::default()
+        },
     );
     // 8 + 8 bytes at 1 Mbps = 160 us, plus one 500 us return delay.
     assert_eq!(bus.timeout_for(8, 1, 8), Duration::from_micros(660));
@@ -40,7 +50,9 @@ fn missing_servo_is_a_timeout_after_the_retries() {
     let mut bus = Bus::new(SimTransport::course_arm(Protocol::V1), Protocol::V1);
     let t0 = bus.transport().now();
     match bus.ping(9) {
-        Err(Error::Timeout { id: 9, received: 0, .. }) => {}
+        Err(Error::Timeout {
+            id: 9, received: 0, ..
+        }) => {}
         other => panic!("{other:?}"),
     }
     let s = bus.stats();
@@ -52,7 +64,12 @@ fn missing_servo_is_a_timeout_after_the_retries() {
 #[test]
 fn retries_recover_from_a_noisy_wire() {
     let mut t = SimTransport::course_arm(Protocol::V2);
-    t.sim().set_faults(Faults { drop_byte: 0.01, flip_bit: 0.001, seed: 7, ..Faults::default() });
+    t.sim().set_faults(Faults {
+        drop_byte: 0.01,
+        flip_bit: 0.001,
+        seed: 7,
+        ..Faults::default()
+    });
     let mut bus = Bus::new(t, Protocol::V2);
     let mut ok = 0;
     for k in 0..400 {
@@ -113,7 +130,14 @@ impl Transport for Canned {
 }
 
 fn canned(reply: Vec<u8>) -> Bus<Canned> {
-    Bus::new(Canned { reply, rx: VecDeque::new(), now: Duration::ZERO }, Protocol::V1)
+    Bus::new(
+        Canned {
+            reply,
+            rx: VecDeque::new(),
+            now: Duration::ZERO,
+        },
+        Protocol::V1,
+    )
 }
 
 #[test]
@@ -121,20 +145,43 @@ fn typed_errors_for_bad_replies() {
     let mut b = [0u8; 16];
     // Wrong ID.
     let n = v1::encode_status(&mut b, 5, 0, &[]).unwrap();
-    assert!(matches!(canned(b[..n].to_vec()).ping(1), Err(Error::WrongId { expected: 1, got: 5 })));
+    assert!(matches!(
+        canned(b[..n].to_vec()).ping(1),
+        Err(Error::WrongId {
+            expected: 1,
+            got: 5
+        })
+    ));
     // Corrupted checksum.
     let mut p = b[..n].to_vec();
     p[2] = 1;
-    assert!(matches!(canned(p).ping(1), Err(Error::Corrupt { id: 1, error: CodecError::Checksum { .. } })));
+    assert!(matches!(
+        canned(p).ping(1),
+        Err(Error::Corrupt {
+            id: 1,
+            error: CodecError::Checksum { .. }
+        })
+    ));
     // Wrong data length.
     let n = v1::encode_status(&mut b, 1, 0, &[1, 2, 3]).unwrap();
     let mut out = [0u8; 2];
-    assert!(matches!(canned(b[..n].to_vec()).read(1, 36, &mut out), Err(Error::BadReply { id: 1, expected: 2, got: 3 })));
+    assert!(matches!(
+        canned(b[..n].to_vec()).read(1, 36, &mut out),
+        Err(Error::BadReply {
+            id: 1,
+            expected: 2,
+            got: 3
+        })
+    ));
     // A servo's refusal carries its bits and is not retried.
     let n = v1::encode_status(&mut b, 1, v1::error::RANGE, &[]).unwrap();
     let mut bus = canned(b[..n].to_vec());
     match bus.write(1, 24, &[3]) {
-        Err(Error::Servo { id: 1, protocol: Protocol::V1, error }) => assert_eq!(error, v1::error::RANGE),
+        Err(Error::Servo {
+            id: 1,
+            protocol: Protocol::V1,
+            error,
+        }) => assert_eq!(error, v1::error::RANGE),
         other => panic!("{other:?}"),
     }
     assert_eq!(bus.stats().attempts, 1);
@@ -143,10 +190,23 @@ fn typed_errors_for_bad_replies() {
     let mut bus = canned(b[..n].to_vec());
     let mut out = [0u8; 2];
     bus.read(1, 36, &mut out).unwrap();
-    assert_eq!((out, bus.take_alarm()), ([0, 2], Some((1, v1::error::OVERLOAD))));
+    assert_eq!(
+        (out, bus.take_alarm()),
+        ([0, 2], Some((1, v1::error::OVERLOAD)))
+    );
     // Garbage only: a timeout.
     let mut bus = canned(vec![0x13, 0x37, 0x00]);
-    assert!(matches!(bus.ping(1), Err(Error::Timeout { id: 1, received: 3, .. })));
+    assert!(matches!(
+        bus.ping(1),
+        Err(Error::Timeout {
+            id: 1,
+            received: 3,
+            ..
+        })
+    ));
     // Bad arguments never reach the wire.
-    assert!(matches!(canned(vec![]).read(1, 300, &mut out), Err(Error::Encode(_))));
+    assert!(matches!(
+        canned(vec![]).read(1, 300, &mut out),
+        Err(Error::Encode(_))
+    ));
 }

@@ -46,7 +46,10 @@ fn ax12a_defaults_and_errors() {
     // Goal outside the angle limits: the angle limit error, goal unchanged.
     bus.write_reg(1, &ax12a::CW_ANGLE_LIMIT, 200).unwrap();
     let before = bus.read_reg(1, &ax12a::GOAL_POSITION).unwrap();
-    assert_eq!(servo_error(bus.write_reg(1, &ax12a::GOAL_POSITION, 100)), v1::error::ANGLE_LIMIT);
+    assert_eq!(
+        servo_error(bus.write_reg(1, &ax12a::GOAL_POSITION, 100)),
+        v1::error::ANGLE_LIMIT
+    );
     assert_eq!(bus.read_reg(1, &ax12a::GOAL_POSITION).unwrap(), before);
     // The course template writes 2 bytes at 26 and then at 27: fields spanning registers.
     bus.write(1, 26, &[0, 0]).unwrap();
@@ -69,21 +72,44 @@ fn xl430_eeprom_locked_with_torque_on_and_error_numbers() {
     assert_eq!(e & v2::error::NUMBER_MASK, v2::error::ACCESS);
     assert_eq!(bus.read_reg(1, &xl430::RETURN_DELAY_TIME).unwrap(), 10);
     // Read-only, partial register, out of range, beyond the position limits.
-    assert_eq!(servo_error(bus.write(1, 132, &[0, 0, 0, 0])), v2::error::ACCESS);
-    assert_eq!(servo_error(bus.write(1, 116, &[0, 8])), v2::error::DATA_LENGTH);
-    assert_eq!(servo_error(bus.write_reg(1, &xl430::PROFILE_VELOCITY, 40_000)), v2::error::DATA_RANGE);
-    assert_eq!(servo_error(bus.write_reg(1, &xl430::GOAL_POSITION, 5000)), v2::error::DATA_LIMIT);
+    assert_eq!(
+        servo_error(bus.write(1, 132, &[0, 0, 0, 0])),
+        v2::error::ACCESS
+    );
+    assert_eq!(
+        servo_error(bus.write(1, 116, &[0, 8])),
+        v2::error::DATA_LENGTH
+    );
+    assert_eq!(
+        servo_error(bus.write_reg(1, &xl430::PROFILE_VELOCITY, 40_000)),
+        v2::error::DATA_RANGE
+    );
+    assert_eq!(
+        servo_error(bus.write_reg(1, &xl430::GOAL_POSITION, 5000)),
+        v2::error::DATA_LIMIT
+    );
     // Sync read and fast sync read agree with single reads.
     let mut one = [0u8; 12];
-    bus.read_group(7, 1, &[1, 2, 3], &mut one[..3], GroupRead::Each).unwrap();
+    bus.read_group(7, 1, &[1, 2, 3], &mut one[..3], GroupRead::Each)
+        .unwrap();
     let mut s = [0u8; 3];
-    bus.read_group(7, 1, &[1, 2, 3], &mut s, GroupRead::Sync).unwrap();
+    bus.read_group(7, 1, &[1, 2, 3], &mut s, GroupRead::Sync)
+        .unwrap();
     let mut f = [0u8; 3];
-    bus.read_group(7, 1, &[1, 2, 3], &mut f, GroupRead::FastSync).unwrap();
+    bus.read_group(7, 1, &[1, 2, 3], &mut f, GroupRead::FastSync)
+        .unwrap();
     assert_eq!((&one[..3], s, f), (&[1u8, 2, 3][..], [1, 2, 3], [1, 2, 3]));
     let entries = [
-        arm_hw::protocol::BulkReadEntry { id: 1, address: 0, len: 2 },
-        arm_hw::protocol::BulkReadEntry { id: 3, address: 7, len: 1 },
+        arm_hw::protocol::BulkReadEntry {
+            id: 1,
+            address: 0,
+            len: 2,
+        },
+        arm_hw::protocol::BulkReadEntry {
+            id: 3,
+            address: 7,
+            len: 1,
+        },
     ];
     for fast in [false, true] {
         let mut out = [0u8; 3];
@@ -102,14 +128,23 @@ fn status_return_level_broadcast_and_reg_write() {
     }
     // Status return level 1: reads answered, writes not (from this write on).
     bus.config_mut().retries = 0;
-    assert!(matches!(bus.write_reg(2, &ax12a::STATUS_RETURN_LEVEL, 1), Err(Error::Timeout { id: 2, .. })));
-    assert!(matches!(bus.write_reg(2, &ax12a::LED, 0), Err(Error::Timeout { id: 2, .. })));
+    assert!(matches!(
+        bus.write_reg(2, &ax12a::STATUS_RETURN_LEVEL, 1),
+        Err(Error::Timeout { id: 2, .. })
+    ));
+    assert!(matches!(
+        bus.write_reg(2, &ax12a::LED, 0),
+        Err(Error::Timeout { id: 2, .. })
+    ));
     assert_eq!(bus.read_reg(2, &ax12a::LED).unwrap(), 0);
     // Level 0: only ping.
     bus.config_mut().write_replies = false;
     bus.write_reg(2, &ax12a::STATUS_RETURN_LEVEL, 0).unwrap();
     assert!(bus.ping(2).is_ok());
-    assert!(matches!(bus.read_reg(2, &ax12a::LED), Err(Error::Timeout { .. })));
+    assert!(matches!(
+        bus.read_reg(2, &ax12a::LED),
+        Err(Error::Timeout { .. })
+    ));
     bus.config_mut().write_replies = true;
     // Reg write then action.
     bus.reg_write(3, 30, &[0x00, 0x01]).unwrap();
@@ -126,13 +161,23 @@ fn status_return_level_broadcast_and_reg_write() {
 fn x_series_reboot_clears_hardware_errors() {
     let mut bus = bench(Protocol::V2);
     bus.write_reg(2, &xl430::TORQUE_ENABLE, 1).unwrap();
-    bus.transport_mut().sim().servo_mut(2).unwrap().raise(arm_hw::sim::Alarm::Overload);
+    bus.transport_mut()
+        .sim()
+        .servo_mut(2)
+        .unwrap()
+        .raise(arm_hw::sim::Alarm::Overload);
     let _ = bus.take_alarm();
-    assert_eq!(bus.read_reg(2, &xl430::HARDWARE_ERROR_STATUS).unwrap(), i32::from(xl430::HW_OVERLOAD));
+    assert_eq!(
+        bus.read_reg(2, &xl430::HARDWARE_ERROR_STATUS).unwrap(),
+        i32::from(xl430::HW_OVERLOAD)
+    );
     assert_eq!(bus.take_alarm(), Some((2, v2::error::ALERT)));
     // Shutdown turned the torque off; it cannot come back before a reboot.
     assert_eq!(bus.read_reg(2, &xl430::TORQUE_ENABLE).unwrap(), 0);
-    assert_eq!(servo_error(bus.write_reg(2, &xl430::TORQUE_ENABLE, 1)) & 0x7F, v2::error::RESULT_FAIL);
+    assert_eq!(
+        servo_error(bus.write_reg(2, &xl430::TORQUE_ENABLE, 1)) & 0x7F,
+        v2::error::RESULT_FAIL
+    );
     bus.reboot(2).unwrap();
     let t = bus.transport().now() + Duration::from_millis(200);
     bus.transport_mut().sleep_until(t);
@@ -147,7 +192,13 @@ fn unstuffed_v2_packets_are_accepted_and_counted() {
     let mut out = Vec::new();
     let mut b = [0u8; 64];
     // Homing Offset = -131073 is FF FF FD FF: a stuffing byte is due after FF FF FD.
-    let n = v2::encode_unstuffed(&mut b, 1, instruction::WRITE, &[20, 0, 0xFF, 0xFF, 0xFD, 0xFF]).unwrap();
+    let n = v2::encode_unstuffed(
+        &mut b,
+        1,
+        instruction::WRITE,
+        &[20, 0, 0xFF, 0xFF, 0xFD, 0xFF],
+    )
+    .unwrap();
     sim.receive(&b[..n], 0.001, 57_600, &mut out);
     assert_eq!(sim.stats().unstuffed_packets, 1);
     let bytes: Vec<u8> = out.iter().map(|x| x.1).collect();
@@ -165,9 +216,11 @@ fn wire_timing_matches_the_bus_limit() {
     let t0 = bus.transport().now();
     let n = 200;
     for _ in 0..n {
-        bus.sync_write(30, 2, &[1, 2, 3, 4], &[0, 2, 0, 2, 0, 2, 0, 2]).unwrap();
+        bus.sync_write(30, 2, &[1, 2, 3, 4], &[0, 2, 0, 2, 0, 2, 0, 2])
+            .unwrap();
         let mut out = [0u8; 8];
-        bus.read_group(36, 2, &[1, 2, 3, 4], &mut out, GroupRead::Auto).unwrap();
+        bus.read_group(36, 2, &[1, 2, 3, 4], &mut out, GroupRead::Auto)
+            .unwrap();
     }
     let per_cycle = (bus.transport().now() - t0).as_secs_f64() / f64::from(n);
     let expect = (20.0 + 4.0 * 16.0) * 10e-6 + 4.0 * 500e-6;
@@ -183,7 +236,8 @@ fn wire_timing_matches_the_bus_limit() {
         let data: Vec<u8> = (0..4).flat_map(|_| goal).collect();
         bus.sync_write(116, 4, &[1, 2, 3, 4], &data).unwrap();
         let mut out = [0u8; 16];
-        bus.read_group(132, 4, &[1, 2, 3, 4], &mut out, GroupRead::Auto).unwrap();
+        bus.read_group(132, 4, &[1, 2, 3, 4], &mut out, GroupRead::Auto)
+            .unwrap();
     }
     let per_cycle = (bus.transport().now() - t0).as_secs_f64() / f64::from(n);
     let expect = (34.0 + 18.0 + 40.0) * 10e-6 + 500e-6;
@@ -205,7 +259,10 @@ fn gravity_shows_in_present_load() {
         // mass at about 63, 156 and 211 mm out along the horizontal arm.
         let tau2 = 9.81 * (0.08 * 0.063 + 0.08 * 0.156 + 0.04 * 0.211) * 0.3f64.cos();
         let load2_nm = s.load[1] * 1.5;
-        assert!((load2_nm - tau2).abs() < 0.25 * tau2, "{protocol}: load {load2_nm} N m vs {tau2}");
+        assert!(
+            (load2_nm - tau2).abs() < 0.25 * tau2,
+            "{protocol}: load {load2_nm} N m vs {tau2}"
+        );
         assert!(s.load[0].abs() < 0.01, "the base carries no gravity load");
         assert!(s.voltage_v.iter().all(|v| (11.0..=12.5).contains(v)));
         assert!(s.temperature_c.iter().all(|t| (25.0..=40.0).contains(t)));

@@ -18,9 +18,14 @@ pub fn vectors() -> serde_json::Value {
 
 pub fn hex(s: &str) -> Vec<u8> {
     let s: String = s.chars().filter(|c| !c.is_whitespace()).collect();
-    (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).expect("hex")).collect()
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).expect("hex"))
+        .collect()
 }
 
 pub fn vector(v: &serde_json::Value, group: &str, name: &str) -> Vec<u8> {
-    hex(v[group][name].as_str().unwrap_or_else(|| panic!("vector {group}.{name} missing")))
+    hex(v[group][name]
+        .as_str()
+        .unwrap_or_else(|| panic!("vector {group}.{name} missing")))
 }

@@ -19,12 +19,21 @@ fn protocol2_instructions_encode_as_the_manual() {
     let n = v2::encode_ping(&mut b, 1).unwrap();
     assert_eq!(&b[..n], &vector(&v, "protocol2", "ping_id1")[..]);
     let n = v2::encode_read(&mut b, 1, 132, 4).unwrap();
-    assert_eq!(&b[..n], &vector(&v, "protocol2", "read_id1_addr132_len4")[..]);
+    assert_eq!(
+        &b[..n],
+        &vector(&v, "protocol2", "read_id1_addr132_len4")[..]
+    );
     let data = [150u32.to_le_bytes(), 170u32.to_le_bytes()].concat();
     let n = v2::encode_sync_write(&mut b, 116, 4, &[1, 2], &data).unwrap();
-    assert_eq!(&b[..n], &vector(&v, "protocol2", "sync_write_addr116_len4_id1_150_id2_170")[..]);
+    assert_eq!(
+        &b[..n],
+        &vector(&v, "protocol2", "sync_write_addr116_len4_id1_150_id2_170")[..]
+    );
     let n = v2::encode_write(&mut b, 1, 116, &[0xFF, 0xFF, 0xFD, 0x00]).unwrap();
-    assert_eq!(&b[..n], &vector(&v, "protocol2", "write_id1_addr116_data_FFFFFD00_stuffed")[..]);
+    assert_eq!(
+        &b[..n],
+        &vector(&v, "protocol2", "write_id1_addr116_data_FFFFFD00_stuffed")[..]
+    );
 }
 
 #[test]
@@ -50,7 +59,10 @@ fn stuffed_write_decodes_to_the_original_data() {
     let v = vectors();
     let p = vector(&v, "protocol2", "write_id1_addr116_data_FFFFFD00_stuffed");
     let (f, _) = v2::decode_frame(&p).unwrap();
-    assert!(f.params.as_slice().is_none(), "a stuffing byte must be removed");
+    assert!(
+        f.params.as_slice().is_none(),
+        "a stuffing byte must be removed"
+    );
     let mut out = [0u8; 16];
     let n = f.params.copy_to(&mut out).unwrap();
     assert_eq!(&out[..n], &hex("7400FFFFFD00")[..]);

@@ -45,7 +45,10 @@ fn calibration_file_round_trip_and_errors() {
     assert!(text.contains("XL430-W250") && text.contains("protocol = 2"));
     assert_eq!(Calibration::from_toml(&text).unwrap(), c);
     let bad = text.replacen("direction = 1", "direction = 3", 1);
-    assert!(matches!(Calibration::from_toml(&bad), Err(ArmError::Calibration { .. })));
+    assert!(matches!(
+        Calibration::from_toml(&bad),
+        Err(ArmError::Calibration { .. })
+    ));
     let bad = text.replacen("protocol = 2", "protocol = 7", 1);
     assert!(Calibration::from_toml(&bad).is_err());
     let bad = text.replacen("model = \"XL430-W250\"", "model = \"AX-12A\"", 1);
@@ -55,7 +58,10 @@ fn calibration_file_round_trip_and_errors() {
     c.save(&dir).unwrap();
     assert_eq!(Calibration::load(&dir).unwrap(), c);
     let _ = std::fs::remove_file(&dir);
-    assert!(matches!(Calibration::load(std::path::Path::new("/nonexistent/cal.toml")), Err(ArmError::File { .. })));
+    assert!(matches!(
+        Calibration::load(std::path::Path::new("/nonexistent/cal.toml")),
+        Err(ArmError::File { .. })
+    ));
 }
 
 #[test]
@@ -65,21 +71,53 @@ fn commands_outside_the_limits_send_nothing() {
     let writes = arm.sim().stats().goal_writes;
     let mut q = home();
     q[1] = -0.1;
-    assert!(matches!(arm.command(&q), Err(ArmError::JointLimit { joint: 2, .. })));
+    assert!(matches!(
+        arm.command(&q),
+        Err(ArmError::JointLimit { joint: 2, .. })
+    ));
     q[1] = f64::NAN;
     assert!(matches!(arm.command(&q), Err(ArmError::NotFinite { .. })));
     assert_eq!(arm.sim().stats().goal_writes, writes);
     // A trajectory that leaves the limits at t = 1.1 s is refused before the first cycle.
-    let r = arm.follow(|t| home() + Joints::new(0.0, 0.0, 0.0, 2.0 * t), &FollowOptions::new(100.0, 2.0), |_| {});
+    let r = arm.follow(
+        |t| home() + Joints::new(0.0, 0.0, 0.0, 2.0 * t),
+        &FollowOptions::new(100.0, 2.0),
+        |_| {},
+    );
     let e = r.unwrap_err();
-    assert!(matches!(e.error, ArmError::JointLimit { joint: 4, at_time: Some(_), .. }), "{}", e.error);
+    assert!(
+        matches!(
+            e.error,
+            ArmError::JointLimit {
+                joint: 4,
+                at_time: Some(_),
+                ..
+            }
+        ),
+        "{}",
+        e.error
+    );
     assert_eq!(e.report.cycles, 0);
     // Too fast.
-    let r = arm.follow(|t| home() + Joints::new((t * 20.0).sin() * 0.5, 0.0, 0.0, 0.0), &FollowOptions::new(100.0, 1.0), |_| {});
-    assert!(matches!(r.unwrap_err().error, ArmError::SpeedLimit { joint: 1, .. }));
+    let r = arm.follow(
+        |t| home() + Joints::new((t * 20.0).sin() * 0.5, 0.0, 0.0, 0.0),
+        &FollowOptions::new(100.0, 1.0),
+        |_| {},
+    );
+    assert!(matches!(
+        r.unwrap_err().error,
+        ArmError::SpeedLimit { joint: 1, .. }
+    ));
     // Starting far away.
-    let r = arm.follow(|_| home() + Joints::new(1.0, 0.0, 0.0, 0.0), &FollowOptions::new(100.0, 1.0), |_| {});
-    assert!(matches!(r.unwrap_err().error, ArmError::StartTooFar { joint: 1, .. }));
+    let r = arm.follow(
+        |_| home() + Joints::new(1.0, 0.0, 0.0, 0.0),
+        &FollowOptions::new(100.0, 1.0),
+        |_| {},
+    );
+    assert!(matches!(
+        r.unwrap_err().error,
+        ArmError::StartTooFar { joint: 1, .. }
+    ));
     assert_eq!(arm.sim().stats().goal_writes, writes);
 }
 
@@ -89,17 +127,35 @@ fn follower_tracks_both_protocols() {
         let mut arm = Arm::simulated(protocol).unwrap();
         arm.torque_on().unwrap();
         let mut n = 0;
-        let report = arm.follow(wave, &FollowOptions::new(100.0, 4.0), |c| {
-            n += 1;
-            assert!(c.measured.is_some());
-        }).unwrap();
-        assert_eq!((report.cycles, report.planned_cycles, n, report.failed_cycles), (401, 401, 401, 0));
+        let report = arm
+            .follow(wave, &FollowOptions::new(100.0, 4.0), |c| {
+                n += 1;
+                assert!(c.measured.is_some());
+            })
+            .unwrap();
+        assert_eq!(
+            (
+                report.cycles,
+                report.planned_cycles,
+                n,
+                report.failed_cycles
+            ),
+            (401, 401, 401, 0)
+        );
         assert_eq!(report.overruns, 0);
         // The measured joints lag the goal by a few ms of motion plus the gravity sag.
         for j in 0..4 {
-            assert!(report.max_following_error[j] < 0.06, "{protocol} joint {j}: {}", report.max_following_error[j]);
+            assert!(
+                report.max_following_error[j] < 0.06,
+                "{protocol} joint {j}: {}",
+                report.max_following_error[j]
+            );
         }
-        assert!((report.elapsed_s - 4.0).abs() < 0.02, "{}", report.elapsed_s);
+        assert!(
+            (report.elapsed_s - 4.0).abs() < 0.02,
+            "{}",
+            report.elapsed_s
+        );
         let truth = arm.sim().joint_angles().unwrap();
         assert!((truth - wave(4.0)).abs().max() < 0.06);
     }
@@ -110,19 +166,31 @@ fn missing_servo_and_wrong_model_are_clear_errors() {
     let mut t = SimTransport::course_arm(Protocol::V1);
     t.sim().remove(3);
     match Arm::new(Bus::new(t, Protocol::V1), Calibration::course(Protocol::V1)) {
-        Err(ArmError::MissingServo { joint: 3, id: 3, .. }) => {}
+        Err(ArmError::MissingServo {
+            joint: 3, id: 3, ..
+        }) => {}
         other => panic!("{other:?}"),
     }
     let mut t = SimTransport::course_arm(Protocol::V1);
     t.sim().servo_mut(2).unwrap().set(&ax12a::MODEL_NUMBER, 18); // an AX-18A
     match Arm::new(Bus::new(t, Protocol::V1), Calibration::course(Protocol::V1)) {
-        Err(ArmError::WrongModel { joint: 2, id: 2, expected: Model::Ax12a, found: 18 }) => {}
+        Err(ArmError::WrongModel {
+            joint: 2,
+            id: 2,
+            expected: Model::Ax12a,
+            found: 18,
+        }) => {}
         other => panic!("{other:?}"),
     }
     let mut t = SimTransport::course_arm(Protocol::V2);
     t.sim().servo_mut(4).unwrap().raise(Alarm::Overheating);
     match Arm::new(Bus::new(t, Protocol::V2), Calibration::course(Protocol::V2)) {
-        Err(ArmError::ServoAlarm { joint: 4, id: 4, description, .. }) => assert!(description.contains("overheating")),
+        Err(ArmError::ServoAlarm {
+            joint: 4,
+            id: 4,
+            description,
+            ..
+        }) => assert!(description.contains("overheating")),
         other => panic!("{other:?}"),
     }
 }
@@ -138,9 +206,24 @@ fn overload_stops_the_follower_within_one_cycle() {
         let err = arm
             .follow(wave, &FollowOptions::new(100.0, 4.0), |c| last_t = c.t)
             .unwrap_err();
-        assert!(matches!(err.error, ArmError::ServoAlarm { joint: 3, id: 3, .. }), "{}", err.error);
+        assert!(
+            matches!(
+                err.error,
+                ArmError::ServoAlarm {
+                    joint: 3,
+                    id: 3,
+                    ..
+                }
+            ),
+            "{}",
+            err.error
+        );
         // The fault came at t = 1.0 s; the cycle that saw it was the next one.
-        assert!(err.report.cycles <= 102 && err.report.cycles >= 100, "{protocol}: stopped after {} cycles", err.report.cycles);
+        assert!(
+            err.report.cycles <= 102 && err.report.cycles >= 100,
+            "{protocol}: stopped after {} cycles",
+            err.report.cycles
+        );
         assert!(last_t < 1.0 + 1e-9);
         // Torque off everywhere.
         let te = arm.calibration().joints[0].model.roles().torque_enable;
@@ -188,7 +271,11 @@ fn calibration_recovers_a_mis_mounted_arm() {
             q_centre: HOME,
         };
         let sim = ServoBus::arm(protocol, mount);
-        let mut arm = Arm::new(Bus::new(SimTransport::new(sim, 1_000_000), protocol), Calibration::course(protocol)).unwrap();
+        let mut arm = Arm::new(
+            Bus::new(SimTransport::new(sim, 1_000_000), protocol),
+            Calibration::course(protocol),
+        )
+        .unwrap();
         arm.torque_off().unwrap();
         let poses = arm_hw::calibrate::poses();
         let mut readings = [[0i32; 4]; 2];
@@ -197,7 +284,10 @@ fn calibration_recovers_a_mis_mounted_arm() {
             readings[k] = arm.raw_positions().unwrap();
         }
         let (mut lo, mut hi) = ([i32::MAX; 4], [i32::MIN; 4]);
-        for q in [Joints::new(-2.0, 0.1, -2.0, -2.0), Joints::new(2.0, 3.0, 2.0, 2.0)] {
+        for q in [
+            Joints::new(-2.0, 0.1, -2.0, -2.0),
+            Joints::new(2.0, 3.0, 2.0, 2.0),
+        ] {
             arm.sim().move_by_hand(&q);
             let r = arm.raw_positions().unwrap();
             for j in 0..4 {
@@ -207,19 +297,35 @@ fn calibration_recovers_a_mis_mounted_arm() {
         }
         let cal = arm_hw::calibrate::solve(arm.calibration(), &readings, Some((lo, hi))).unwrap();
         for j in 0..4 {
-            assert!((cal.joints[j].centre_ticks - mount.centre_ticks[j]).abs() <= 0.5, "{protocol} joint {j}");
+            assert!(
+                (cal.joints[j].centre_ticks - mount.centre_ticks[j]).abs() <= 0.5,
+                "{protocol} joint {j}"
+            );
             assert_eq!(f64::from(cal.joints[j].direction), mount.directions[j]);
         }
-        assert!((cal.joints[0].min - (-2.0 + 0.05)).abs() < 0.01 && (cal.joints[1].max - (3.0 - 0.05)).abs() < 0.01);
+        assert!(
+            (cal.joints[0].min - (-2.0 + 0.05)).abs() < 0.01
+                && (cal.joints[1].max - (3.0 - 0.05)).abs() < 0.01
+        );
         // With the measured calibration the driver's angles are the true ones.
-        let mut arm = Arm::new(Bus::new(SimTransport::new(ServoBus::arm(protocol, mount), 1_000_000), protocol), cal).unwrap();
+        let mut arm = Arm::new(
+            Bus::new(
+                SimTransport::new(ServoBus::arm(protocol, mount), 1_000_000),
+                protocol,
+            ),
+            cal,
+        )
+        .unwrap();
         let q = Joints::new(0.4, 1.2, -0.5, 0.3);
         arm.sim().place(&q);
         assert!((arm.positions().unwrap() - q).abs().max() < 2.0 * model.rad_per_tick());
         // A joint that did not move is refused.
         let mut stuck = readings;
         stuck[1][2] = stuck[0][2];
-        assert!(matches!(arm_hw::calibrate::solve(arm.calibration(), &stuck, None), Err(ArmError::Calibration { .. })));
+        assert!(matches!(
+            arm_hw::calibrate::solve(arm.calibration(), &stuck, None),
+            Err(ArmError::Calibration { .. })
+        ));
     }
 }
 
@@ -230,7 +336,12 @@ fn reliability_under_faults() {
     for protocol in [Protocol::V1, Protocol::V2] {
         let mut arm = Arm::simulated(protocol).unwrap();
         arm.torque_on().unwrap();
-        arm.sim().set_faults(Faults { drop_byte: 0.01, flip_bit: 0.001, seed: 34753, ..Faults::default() });
+        arm.sim().set_faults(Faults {
+            drop_byte: 0.01,
+            flip_bit: 0.001,
+            seed: 34753,
+            ..Faults::default()
+        });
         let cal = arm.calibration().clone();
         let mut opts = FollowOptions::new(100.0, 99.99);
         opts.max_failed_cycles = 10;
@@ -247,12 +358,21 @@ fn reliability_under_faults() {
         let recovered = 1.0 - report.failed_cycles as f64 / report.cycles as f64;
         eprintln!(
             "reliability {protocol}: cycles {} failed {} ({:.3} % recovered), bus {:?}, sim dropped {} flipped {} corrupt requests {}",
-            report.cycles, report.failed_cycles, 100.0 * recovered, stats, sim.dropped_bytes, sim.flipped_bits, sim.corrupt_packets
+            report.cycles,
+            report.failed_cycles,
+            100.0 * recovered,
+            stats,
+            sim.dropped_bytes,
+            sim.flipped_bits,
+            sim.corrupt_packets
         );
         assert_eq!(report.cycles, 10_000);
         assert!(recovered >= 0.99, "{protocol}: {recovered}");
         assert_eq!(outside, 0);
-        assert!(stats.recovered > 100, "the faults must have been felt: {stats:?}");
+        assert!(
+            stats.recovered > 100,
+            "the faults must have been felt: {stats:?}"
+        );
         // Every goal the servos accepted lies within the calibrated limits.
         let truth = arm.sim().joint_angles().unwrap();
         assert!(cal.check(&truth, None).is_ok());
