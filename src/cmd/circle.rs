@@ -31,6 +31,9 @@ pub struct CircleArgs {
     /// Print JSON instead of tables.
     #[arg(long)]
     pub json: bool,
+    /// Trajectory and dynamics (problems 6, 7, 8, 10).
+    #[command(flatten)]
+    pub plan: crate::tasks::plan::PlanArgs,
     /// Running on an arm, recording, plots.
     #[command(flatten)]
     pub run: crate::tasks::run_circle::RunArgs,
@@ -39,6 +42,7 @@ pub struct CircleArgs {
 #[derive(Serialize)]
 struct CircleJson<'a> {
     problem3_8_9: &'a CircleReport,
+    problems_6_7_8_10: &'a crate::tasks::plan::PlanReport,
 }
 
 fn params(args: &CircleArgs) -> Result<CircleParams> {
@@ -64,16 +68,19 @@ pub fn run(args: &CircleArgs) -> Result<()> {
     let model = ArmModel::dtu();
     let p = params(args)?;
     let report = circle_report(&model, &p)?;
+    let dynamics = crate::tasks::plan::plan_report(&p.circle, p.pitch, &args.plan)?;
     if args.json {
         println!(
             "{}",
             serde_json::to_string_pretty(&CircleJson {
-                problem3_8_9: &report
+                problem3_8_9: &report,
+                problems_6_7_8_10: &dynamics,
             })?
         );
         return Ok(());
     }
     print_table(&report);
+    crate::tasks::plan::print_plan_report(&dynamics);
     crate::tasks::run_circle::after_plan(&model, &p.circle, p.pitch, &args.run)
 }
 

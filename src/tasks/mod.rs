@@ -2,6 +2,7 @@
 
 pub mod circle;
 pub mod figures;
+pub mod plan;
 pub mod run_circle;
 pub mod target;
 pub mod motion;

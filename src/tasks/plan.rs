@@ -1,0 +1,482 @@
+//! Problems 6, 7, 8 and 10 for `arm-cli circle`: the quintic segments (the assignment's
+//! A..D table), the tip's deviation from the circle for the assignment's trajectory and
+//! for better interpolants, the conditioning along the path, and the static and dynamic
+//! torques against the servos' stall torque.
+
+use anyhow::{Context, Result, bail};
+use arm_core::ArmModel;
+use arm_core::circle::Circle;
+use arm_core::model::DTU_I0;
+use arm_core::plan::{CirclePlan, Interpolant, PlanConfig, plan};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+
+/// Most knots `--knots` accepts.
+pub const MAX_KNOTS: usize = 181;
+/// Most samples `--samples` accepts.
+pub const MAX_SAMPLES: usize = 2001;
+/// The plans of this report: room for [`MAX_KNOTS`] knots and [`MAX_SAMPLES`] samples.
+type ReportPlan = CirclePlan<MAX_KNOTS, MAX_SAMPLES>;
+
+/// The interpolants, as the command line names them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InterpolantArg {
+    /// Quintic joint segments, zero joint accelerations at the knots (problem 6).
+    Quintic,
+    /// C2 cubic spline of the joint angles through the knots.
+    JointSpline,
+    /// C2 cubic spline of the tip position through the knots, IK per sample.
+    TaskSpline,
+    /// The exact circle, IK per sample.
+    ExactCircle,
+}
+
+impl From<InterpolantArg> for Interpolant {
+    fn from(a: InterpolantArg) -> Self {
+        match a {
+            InterpolantArg::Quintic => Interpolant::Quintic,
+            InterpolantArg::JointSpline => Interpolant::JointSpline,
+            InterpolantArg::TaskSpline => Interpolant::TaskSpline,
+            InterpolantArg::ExactCircle => Interpolant::ExactCircle,
+        }
+    }
+}
+
+/// Options of `arm-cli circle` for the trajectory and the dynamics.
+#[derive(Args, Debug, Clone)]
+pub struct PlanArgs {
+    /// Knots evenly spaced on the circle, both ends included (5: problem 6's j = 0, 9, 18,
+    /// 27, 36).
+    #[arg(long, default_value_t = 5)]
+    pub knots: usize,
+    /// Time per segment, s [default: 8 s / (knots - 1), i.e. 2 s for 5 knots].
+    #[arg(long)]
+    pub segment_time: Option<f64>,
+    /// How the trajectory passes between the knots.
+    #[arg(long, value_enum, default_value_t = InterpolantArg::Quintic)]
+    pub interpolant: InterpolantArg,
+    /// Samples over the whole trajectory, both ends included (problem 7).
+    #[arg(long, default_value_t = 100)]
+    pub samples: usize,
+    /// The inertia scale I0 of the links, kg m^2.
+    #[arg(long, default_value_t = DTU_I0)]
+    pub i0: f64,
+    /// Tip speed at the inner knots, mm/s (problem 6: 27).
+    #[arg(long, default_value_t = 27.0)]
+    pub knot_speed_mm_s: f64,
+    /// Weight at the tip for the static torques, N (problem 9: 1 N).
+    #[arg(long, default_value_t = 1.0)]
+    pub payload: f64,
+}
+
+/// One quintic segment: the coefficients c0..c5 (rad, rad/s, ... rad/s^5) of each joint.
+#[derive(Debug, Clone, Serialize)]
+pub struct SegmentRow {
+    /// "A", "B", ... (then "S27", "S28", ... past Z).
+    pub name: String,
+    /// Start time of the segment, s.
+    pub start_s: f64,
+    /// `coefficients[joint][k]`: coefficient of t^k, local time t from 0 to the duration.
+    pub coefficients: [[f64; 6]; 4],
+}
+
+/// The deviation of one method's tip path from the circle (problem 7).
+#[derive(Debug, Clone, Serialize)]
+pub struct DeviationRow {
+    /// Interpolant.
+    pub interpolant: InterpolantArg,
+    /// Knots.
+    pub knots: usize,
+    /// Largest distance from the circle, mm.
+    pub max_mm: f64,
+    /// RMS distance, mm.
+    pub rms_mm: f64,
+    /// The trajectory chosen by the options (the others are comparisons).
+    pub selected: bool,
+}
+
+/// Conditioning (problem 8): condition numbers of the stylus Jacobian in mm units.
+#[derive(Debug, Clone, Serialize)]
+pub struct ConditioningReport {
+    /// Smallest and largest along the circle's configurations.
+    pub circle_range: [f64; 2],
+    /// Smallest and largest along the sampled trajectory.
+    pub path_range: [f64; 2],
+    /// Smallest singular value met on the trajectory.
+    pub min_singular_value: f64,
+    /// Threshold above which a point counts as near-singular.
+    pub threshold: f64,
+    /// Whether any point is above it.
+    pub singular: bool,
+}
+
+/// Peak torques along the trajectory (problems 9, 10), N mm.
+#[derive(Debug, Clone, Serialize)]
+pub struct TorqueReport {
+    /// Largest |g(q)| per joint: the arm holding itself.
+    pub peak_gravity_nmm: [f64; 4],
+    /// Largest |J^T F| of the payload per joint.
+    pub peak_payload_nmm: [f64; 4],
+    /// Largest |D q'' + C q' + g| per joint: the arm moving.
+    pub peak_dynamic_nmm: [f64; 4],
+    /// Largest torque when moving and holding the payload.
+    pub peak_total_nmm: [f64; 4],
+    /// The AX-12A stall torque, N mm.
+    pub stall_torque_nmm: f64,
+    /// Stall torque over the largest total peak.
+    pub stall_ratio: f64,
+    /// Stall torque minus the largest total peak, N mm.
+    pub stall_margin_nmm: f64,
+    /// The joint with the largest total peak (1-based).
+    pub worst_joint: usize,
+}
+
+/// Problems 6, 7, 8 and 10 of the circle.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlanReport {
+    /// I0 used, kg m^2.
+    pub i0: f64,
+    /// Knots of the selected trajectory.
+    pub knots: usize,
+    /// Segment time, s.
+    pub segment_time_s: f64,
+    /// Interpolant of the selected trajectory.
+    pub interpolant: InterpolantArg,
+    /// Samples.
+    pub samples: usize,
+    /// Problem 6: the quintic segments through the knots.
+    pub segments: Vec<SegmentRow>,
+    /// Problem 7: the selected trajectory and the comparisons.
+    pub deviation: Vec<DeviationRow>,
+    /// Problem 8.
+    pub conditioning: ConditioningReport,
+    /// Problems 9 and 10.
+    pub torques: TorqueReport,
+}
+
+fn segment_name(k: usize) -> String {
+    if k < 26 {
+        char::from(b'A' + k as u8).to_string()
+    } else {
+        format!("S{}", k + 1)
+    }
+}
+
+fn mm4(v: &arm_core::Joints) -> [f64; 4] {
+    [v[0] * 1e3, v[1] * 1e3, v[2] * 1e3, v[3] * 1e3]
+}
+
+fn run_plan(model: &ArmModel, cfg: &PlanConfig) -> Result<Box<ReportPlan>> {
+    let p = plan::<MAX_KNOTS, MAX_SAMPLES>(model, cfg).with_context(|| {
+        format!(
+            "cannot plan the circle with {} knots ({:?})",
+            cfg.knots, cfg.interpolant
+        )
+    })?;
+    Ok(Box::new(p))
+}
+
+/// Stack for the planning thread: a plan is a fixed-size value of up to a few MB (unoptimised
+/// builds copy it more than once), more than a test thread's default stack.
+const PLAN_STACK_BYTES: usize = 64 << 20;
+
+/// Plan the circle as the options say and compare with the other interpolants.
+pub fn plan_report(circle: &Circle, pitch: f64, args: &PlanArgs) -> Result<PlanReport> {
+    let (circle, args) = (*circle, args.clone());
+    std::thread::Builder::new()
+        .name("plan".into())
+        .stack_size(PLAN_STACK_BYTES)
+        .spawn(move || plan_report_here(&circle, pitch, &args))
+        .context("cannot start the planning thread")?
+        .join()
+        .map_err(|_| anyhow::anyhow!("the planning thread failed; please report this as a bug"))?
+}
+
+fn plan_report_here(circle: &Circle, pitch: f64, args: &PlanArgs) -> Result<PlanReport> {
+    if !(args.i0.is_finite() && args.i0 >= 0.0) {
+        bail!("--i0 must be a finite inertia >= 0 kg m^2 (default {DTU_I0})");
+    }
+    if !(2..=MAX_KNOTS).contains(&args.knots) {
+        bail!("--knots must be between 2 and {MAX_KNOTS}");
+    }
+    if !(2..=MAX_SAMPLES).contains(&args.samples) {
+        bail!("--samples must be between 2 and {MAX_SAMPLES}");
+    }
+    let segment_time = args.segment_time.unwrap_or(8.0 / (args.knots - 1) as f64);
+    if !(segment_time.is_finite() && segment_time > 0.0) {
+        bail!("--segment-time must be a positive number of seconds");
+    }
+    if !(args.knot_speed_mm_s.is_finite() && args.knot_speed_mm_s >= 0.0) {
+        bail!("--knot-speed-mm-s must be a speed >= 0 mm/s");
+    }
+    let model = ArmModel::dtu_with_i0(args.i0);
+    let base = PlanConfig {
+        circle: *circle,
+        pitch,
+        knots: args.knots,
+        segment_time,
+        knot_speed: args.knot_speed_mm_s / 1000.0,
+        samples: args.samples,
+        interpolant: args.interpolant.into(),
+        payload: args.payload,
+        ..PlanConfig::default()
+    };
+    let selected = run_plan(&model, &base)?;
+    // The segment table is always the quintic one (problem 6) through the same knots.
+    let quintic = if base.interpolant == Interpolant::Quintic {
+        None
+    } else {
+        Some(run_plan(
+            &model,
+            &PlanConfig {
+                interpolant: Interpolant::Quintic,
+                ..base
+            },
+        )?)
+    };
+    let qp = quintic.as_deref().unwrap_or(&selected);
+    let segments = qp
+        .segments()
+        .unwrap_or(&[])
+        .iter()
+        .enumerate()
+        .map(|(k, s)| SegmentRow {
+            name: segment_name(k),
+            start_s: k as f64 * segment_time,
+            coefficients: core::array::from_fn(|j| s.coefficients(j)),
+        })
+        .collect();
+
+    // Problem 7: the assignment's trajectory and better ones over the same total time.
+    let total = segment_time * (args.knots - 1) as f64;
+    let mut methods = vec![
+        (InterpolantArg::Quintic, 5),
+        (InterpolantArg::Quintic, 9),
+        (InterpolantArg::Quintic, 21),
+        (InterpolantArg::Quintic, 37),
+        (InterpolantArg::JointSpline, 9),
+        (InterpolantArg::JointSpline, 21),
+        (InterpolantArg::TaskSpline, 9),
+        (InterpolantArg::TaskSpline, 21),
+        (InterpolantArg::ExactCircle, 5),
+    ];
+    if !methods.contains(&(args.interpolant, args.knots)) {
+        methods.push((args.interpolant, args.knots));
+    }
+    let mut deviation = Vec::new();
+    for (interp, knots) in methods {
+        let is_selected = interp == args.interpolant && knots == args.knots;
+        let d = if is_selected {
+            selected.deviation
+        } else {
+            let cfg = PlanConfig {
+                knots,
+                segment_time: total / (knots - 1) as f64,
+                interpolant: interp.into(),
+                ..base
+            };
+            run_plan(&model, &cfg)?.deviation
+        };
+        deviation.push(DeviationRow {
+            interpolant: interp,
+            knots,
+            max_mm: d.max * 1e3,
+            rms_mm: d.rms * 1e3,
+            selected: is_selected,
+        });
+    }
+
+    let cc = selected.circle_conditioning;
+    let pc = selected.path_conditioning;
+    let t = selected.torques;
+    Ok(PlanReport {
+        i0: args.i0,
+        knots: args.knots,
+        segment_time_s: segment_time,
+        interpolant: args.interpolant,
+        samples: args.samples,
+        segments,
+        deviation,
+        conditioning: ConditioningReport {
+            circle_range: [cc.min_condition, cc.max_condition],
+            path_range: [pc.min_condition, pc.max_condition],
+            min_singular_value: pc.min_sigma.min(cc.min_sigma),
+            threshold: base.singular_threshold,
+            singular: cc.singular() || pc.singular(),
+        },
+        torques: TorqueReport {
+            peak_gravity_nmm: mm4(&t.gravity),
+            peak_payload_nmm: mm4(&t.payload),
+            peak_dynamic_nmm: mm4(&t.dynamic),
+            peak_total_nmm: mm4(&t.total),
+            stall_torque_nmm: base.stall_torque * 1e3,
+            stall_ratio: t.stall_ratio,
+            stall_margin_nmm: t.stall_margin * 1e3,
+            worst_joint: t.worst_joint,
+        },
+    })
+}
+
+fn poly(c: &[f64; 6]) -> String {
+    let mut s = String::new();
+    for k in (0..6).rev() {
+        let v = c[k];
+        if v.abs() < 5e-13 {
+            continue;
+        }
+        let sign = if v < 0.0 { '-' } else { '+' };
+        if s.is_empty() {
+            if v < 0.0 {
+                s.push('-');
+            }
+        } else {
+            s.push(' ');
+            s.push(sign);
+            s.push(' ');
+        }
+        match k {
+            0 => s.push_str(&format!("{:.6}", v.abs())),
+            1 => s.push_str(&format!("{:.6} t", v.abs())),
+            _ => s.push_str(&format!("{:.6} t^{k}", v.abs())),
+        }
+    }
+    if s.is_empty() { "0".into() } else { s }
+}
+
+/// Print the report as tables.
+pub fn print_plan_report(r: &PlanReport) {
+    println!(
+        "\nProblem 6: quintic segments through {} knots, {:.3} s each (rad, local time t in s)",
+        r.knots, r.segment_time_s
+    );
+    for s in &r.segments {
+        println!("  segment {} (from t = {:.3} s):", s.name, s.start_s);
+        for (j, c) in s.coefficients.iter().enumerate() {
+            println!("    q{}(t) = {}", j + 1, poly(c));
+        }
+    }
+    println!(
+        "\nProblem 7: tip deviation from the circle over {} samples (mm)",
+        r.samples
+    );
+    println!(
+        "  {:<14} {:>6} {:>12} {:>12}",
+        "interpolant", "knots", "max", "rms"
+    );
+    for d in &r.deviation {
+        let name = d
+            .interpolant
+            .to_possible_value()
+            .map(|v| v.get_name().to_string())
+            .unwrap_or_default();
+        println!(
+            "  {:<14} {:>6} {:>12.6} {:>12.6}{}",
+            name,
+            d.knots,
+            d.max_mm,
+            d.rms_mm,
+            if d.selected { "   <- selected" } else { "" }
+        );
+    }
+    let c = &r.conditioning;
+    println!(
+        "\nProblem 8: condition number (mm units) on the circle {:.1} .. {:.1}, along the trajectory {:.1} .. {:.1}; smallest singular value {:.3}: {}",
+        c.circle_range[0],
+        c.circle_range[1],
+        c.path_range[0],
+        c.path_range[1],
+        c.min_singular_value,
+        if c.singular {
+            "NEAR A SINGULARITY"
+        } else {
+            "no singularity"
+        }
+    );
+    let t = &r.torques;
+    let row = |v: &[f64; 4]| format!("{:>8.1} {:>8.1} {:>8.1} {:>8.1}", v[0], v[1], v[2], v[3]);
+    println!(
+        "\nProblems 9-10: peak |torque| along the trajectory (N mm), I0 = {:.4e} kg m^2",
+        r.i0
+    );
+    println!(
+        "  {:<26} {:>8} {:>8} {:>8} {:>8}",
+        "", "joint 1", "joint 2", "joint 3", "joint 4"
+    );
+    println!("  {:<26} {}", "gravity g(q)", row(&t.peak_gravity_nmm));
+    println!("  {:<26} {}", "payload J^T F", row(&t.peak_payload_nmm));
+    println!(
+        "  {:<26} {}",
+        "dynamic D q''+C q'+g",
+        row(&t.peak_dynamic_nmm)
+    );
+    println!("  {:<26} {}", "dynamic + payload", row(&t.peak_total_nmm));
+    println!(
+        "  stall torque {:.0} N mm: {:.2}x the worst peak (joint {}), margin {:.1} N mm",
+        t.stall_torque_nmm, t.stall_ratio, t.worst_joint, t.stall_margin_nmm
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args() -> PlanArgs {
+        PlanArgs {
+            knots: 5,
+            segment_time: None,
+            interpolant: InterpolantArg::Quintic,
+            samples: 100,
+            i0: DTU_I0,
+            knot_speed_mm_s: 27.0,
+            payload: 1.0,
+        }
+    }
+
+    #[test]
+    fn default_report_has_problem_6_table_and_better_methods() {
+        let r = plan_report(&Circle::dtu(), 0.0, &args()).unwrap();
+        let names: Vec<_> = r.segments.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(names, ["A", "B", "C", "D"]);
+        assert_eq!(r.segment_time_s, 2.0);
+        let sel: Vec<_> = r.deviation.iter().filter(|d| d.selected).collect();
+        assert_eq!(sel.len(), 1);
+        assert!(sel[0].max_mm > 2.0);
+        // some improved method with at most 21 knots reaches 0.01 mm
+        assert!(r.deviation.iter().any(|d| d.knots <= 21
+            && d.interpolant != InterpolantArg::ExactCircle
+            && d.max_mm <= 0.01));
+        assert!(r.torques.stall_ratio > 1.0 && !r.conditioning.singular);
+    }
+
+    #[test]
+    fn bad_options_say_what_to_do() {
+        let bad = [
+            PlanArgs { knots: 1, ..args() },
+            PlanArgs {
+                samples: 0,
+                ..args()
+            },
+            PlanArgs { i0: -1.0, ..args() },
+            PlanArgs {
+                segment_time: Some(f64::NAN),
+                ..args()
+            },
+            PlanArgs {
+                knot_speed_mm_s: -1.0,
+                ..args()
+            },
+        ];
+        for a in bad {
+            let e = plan_report(&Circle::dtu(), 0.0, &a)
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with("--"), "{e}");
+        }
+        // I0 changes the dynamic torques only
+        let a = plan_report(&Circle::dtu(), 0.0, &args()).unwrap();
+        let b = plan_report(&Circle::dtu(), 0.0, &PlanArgs { i0: 0.0, ..args() }).unwrap();
+        assert_eq!(a.torques.peak_gravity_nmm, b.torques.peak_gravity_nmm);
+        assert_ne!(a.torques.peak_dynamic_nmm, b.torques.peak_dynamic_nmm);
+    }
+}
