@@ -153,9 +153,12 @@ impl PlanConfig {
 
 /// Condition number and smallest singular value of the stylus Jacobian with its linear
 /// rows in millimetres (the report's units), so that the linear and angular rows weigh
-/// alike for this arm. The singular values are the square roots of the eigenvalues of the
-/// 4x4 Gram matrix `J^T J` (a fraction of the cost of an SVD of J; exact enough for
-/// condition numbers far below 1e7).
+/// alike for this arm. The singular values are the square roots of the extreme eigenvalues
+/// of the 4x4 Gram matrix `J^T J`. When the base joint is decoupled from the others (its
+/// row and column of `J^T J` vanish, as for every arm with a vertical base and parallel
+/// joints 2..4), the 3x3 block is solved in closed form; otherwise by nalgebra's symmetric
+/// eigensolver. Either way the relative error is about `1e-16 * condition^2` (1e-11 for
+/// this arm's condition numbers of about 350).
 pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
     check_finite(j.as_slice(), "Jacobian")?;
     let mut jm = *j;
@@ -164,11 +167,43 @@ pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
             jm[(r, c)] *= 1000.0;
         }
     }
-    let gram = jm.tr_mul(&jm);
-    let eig = gram.symmetric_eigenvalues();
-    let (lo, hi) = (eig.min().max(0.0), eig.max());
-    let s = Vector4::new(sqrt(hi), 0.0, 0.0, sqrt(lo));
+    let g = jm.tr_mul(&jm);
+    let scale = g.diagonal().max();
+    let off = g[(0, 1)].abs().max(g[(0, 2)].abs()).max(g[(0, 3)].abs());
+    let (lo, hi) = if off <= 1e-13 * scale {
+        let (l, h) = sym3_extreme_eigenvalues(&g.fixed_view::<3, 3>(1, 1).into_owned());
+        (l.min(g[(0, 0)]), h.max(g[(0, 0)]))
+    } else {
+        let eig = g.symmetric_eigenvalues();
+        (eig.min(), eig.max())
+    };
+    let s = Vector4::new(sqrt(hi), 0.0, 0.0, sqrt(lo.max(0.0)));
     Ok((condition_from(&s), s[3]))
+}
+
+/// Smallest and largest eigenvalue of a symmetric positive semi-definite 3x3 matrix: the
+/// largest by the trigonometric closed form (well separated, so accurate), the other two
+/// from the trace and the determinant (their product), the smaller in a cancellation-free
+/// form.
+fn sym3_extreme_eigenvalues(a: &nalgebra::Matrix3<f64>) -> (f64, f64) {
+    let p1 = a[(0, 1)] * a[(0, 1)] + a[(0, 2)] * a[(0, 2)] + a[(1, 2)] * a[(1, 2)];
+    let q = a.trace() / 3.0;
+    let d = a.diagonal().add_scalar(-q);
+    let p2 = d.norm_squared() + 2.0 * p1;
+    if p2 <= 0.0 {
+        return (q, q);
+    }
+    let p = sqrt(p2 / 6.0);
+    let b = (a - nalgebra::Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let hi = q + 2.0 * p * libm::cos(libm::acos(r) / 3.0);
+    // the other two: sum s = trace - hi, product pr = det / hi
+    let s = a.trace() - hi;
+    let pr = if hi > 0.0 { a.determinant() / hi } else { 0.0 };
+    let disc = sqrt((s * s - 4.0 * pr).max(0.0));
+    let big = 0.5 * (s + disc);
+    let lo = if big > 0.0 { pr / big } else { 0.0 };
+    (lo, hi)
 }
 
 /// Distance (m) from a point to a circle: the in-plane radial miss and the out-of-plane

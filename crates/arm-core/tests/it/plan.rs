@@ -332,3 +332,35 @@ fn the_whole_plan_does_not_allocate() {
         assert_eq!(n, 0, "{:?}", cfg.interpolant);
     }
 }
+
+#[test]
+fn condition_numbers_match_an_svd() {
+    use arm_core::plan::condition_mm;
+    use rand::Rng;
+    let m = ArmModel::dtu();
+    let mut r = crate::common::rng(301);
+    let svd_cond = |j: &arm_core::jacobian::Jacobian| {
+        let mut jm = *j;
+        jm.fixed_view_mut::<3, 4>(0, 0).scale_mut(1000.0);
+        let s = jm.singular_values();
+        (s.max() / s.min(), s.min())
+    };
+    for n in 0..400 {
+        let j = if n % 2 == 0 {
+            // the arm's own Jacobians: the base joint decouples (closed-form path)
+            let q = Joints::from_fn(|i, _| r.random_range(m.limits[i].min..m.limits[i].max));
+            jacobian_stylus(&m, &forward(&m, &q))
+        } else {
+            // any 6x4 matrix (general path)
+            arm_core::jacobian::Jacobian::from_fn(|_, _| r.random_range(-0.2..0.2))
+        };
+        let (c, s) = condition_mm(&j).unwrap();
+        let (c_ref, s_ref) = svd_cond(&j);
+        // squaring J costs precision: about 1e-16 * cond^2 relative
+        let rel = 1e-15 * c_ref * c_ref + 1e-13;
+        assert!((c - c_ref).abs() <= rel * c_ref, "{c} vs {c_ref}");
+        assert!((s - s_ref).abs() <= rel * s_ref + 1e-12, "{s} vs {s_ref}");
+    }
+    let nan = arm_core::jacobian::Jacobian::repeat(f64::NAN);
+    assert!(matches!(condition_mm(&nan), Err(Error::NonFinite { .. })));
+}
