@@ -198,6 +198,9 @@ impl<'a> Params<'a> {
     /// Parameters as received on Protocol 2.0, with stuffing bytes still in place.
     #[must_use]
     pub fn stuffed(raw: &'a [u8]) -> Self {
+        if !raw.contains(&0xFF) {
+            return Params::plain(raw);
+        }
         let mut stuffed = false;
         let mut unstuffed_marker = false;
         let mut m = 0u8;

@@ -47,7 +47,9 @@ pub const FAST_FIRST_OFFSET: usize = 8;
 /// Parameters of the Clear instruction that reset the multi-turn count.
 pub const CLEAR_MULTI_TURN: [u8; 5] = [0x01, 0x44, 0x58, 0x4C, 0x22];
 
-const CRC16: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_UMTS);
+// Slice-by-16 tables: a 4-servo sync write is CRC-bound.
+const CRC16: crc::Crc<u16, crc::Table<16>> =
+    crc::Crc::<u16, crc::Table<16>>::new(&crc::CRC_16_UMTS);
 
 /// CRC-16/BUYPASS (polynomial 0x8005, init 0, not reflected), as Protocol 2.0 uses.
 #[must_use]
@@ -105,6 +107,21 @@ impl Writer<'_> {
     }
 
     fn put_all(&mut self, bytes: &[u8]) -> Result<(), CodecError> {
+        // Without 0xFF no pattern can complete (unless one is pending): copy at once.
+        if !bytes.is_empty() && !bytes.contains(&0xFF) && !(self.m == 2 && bytes[0] == 0xFD) {
+            let end = self.pos + bytes.len();
+            let available = self.buf.len();
+            self.buf
+                .get_mut(self.pos..end)
+                .ok_or(CodecError::BufferTooSmall {
+                    needed: end + 2,
+                    available,
+                })?
+                .copy_from_slice(bytes);
+            self.pos = end;
+            self.m = 0;
+            return Ok(());
+        }
         bytes.iter().try_for_each(|&b| self.put(b))
     }
 
