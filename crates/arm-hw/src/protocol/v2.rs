@@ -108,7 +108,7 @@ impl Writer<'_> {
 
     fn put_all(&mut self, bytes: &[u8]) -> Result<(), CodecError> {
         // Without 0xFF no pattern can complete (unless one is pending): copy at once.
-        if !bytes.is_empty() && !bytes.contains(&0xFF) && !(self.m == 2 && bytes[0] == 0xFD) {
+        if !(bytes.is_empty() || bytes.contains(&0xFF) || self.m == 2 && bytes[0] == 0xFD) {
             let end = self.pos + bytes.len();
             let available = self.buf.len();
             self.buf
