@@ -6,3 +6,4 @@ pub mod plan;
 pub mod run_circle;
 pub mod target;
 pub mod motion;
+pub mod probe;

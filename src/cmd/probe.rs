@@ -1,0 +1,142 @@
+//! `arm-cli probe`: problem 11b, see the red candies and touch each one.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::Args;
+
+use crate::model_file;
+use crate::record::{Recorder, RunInfo, now_ns};
+use crate::tasks::probe::{ProbeConfig, ProbeReport, run_probe};
+use crate::tasks::target::{TargetArgs, open_target};
+
+/// Arguments of `arm-cli probe`.
+#[derive(Args, Debug)]
+pub struct ProbeArgs {
+    /// Seed of the random scene.
+    #[arg(long, default_value_t = 11)]
+    pub seed: u64,
+    /// Number of candies in the scene.
+    #[arg(long, default_value_t = 20)]
+    pub candies: usize,
+    /// Run the simulation on its virtual clock, as fast as possible.
+    #[arg(long)]
+    pub fast: bool,
+    /// Record the run as MCAP (joints, tf, tip, camera images and detections).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// Write the camera images with detections and a map of the touches here.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Print JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Arm model file (TOML) instead of the built-in DTU arm.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// A real camera (V4L2 device); only with --port. Not supported yet in this build.
+    #[arg(long, value_name = "DEV")]
+    pub camera: Option<String>,
+    /// Where to run.
+    #[command(flatten)]
+    pub target: TargetArgs,
+}
+
+/// Run `arm-cli probe`.
+pub fn run(args: &ProbeArgs) -> Result<()> {
+    if args.candies == 0 || args.candies > 60 {
+        bail!("--candies must be between 1 and 60 (the probe area holds about 60 Smarties)");
+    }
+    if args.camera.is_some() || args.target.port.is_some() {
+        bail!(
+            "probing a real arm with a real camera is not available yet; run without --port/--camera for the simulated arm"
+        );
+    }
+    let model = model_file::load_model(args.model.as_deref())?;
+    let cfg = ProbeConfig {
+        seed: args.seed,
+        candies: args.candies,
+        ..ProbeConfig::default()
+    };
+    let mut target = open_target(&model, &args.target, args.fast)?;
+    let start = now_ns();
+    let mut rec = match &args.record {
+        Some(p) => Some(Recorder::create(
+            p,
+            &model,
+            &RunInfo {
+                task: "probe".to_owned(),
+                command_line: std::env::args().collect::<Vec<_>>().join(" "),
+                calibration: target.calibration_text(),
+                target: target.name(),
+            },
+            start,
+        )?),
+        None => None,
+    };
+    let result = run_probe(
+        &model,
+        &cfg,
+        target.as_mut(),
+        rec.as_mut(),
+        start,
+        !args.fast,
+        args.plots.as_deref(),
+    );
+    let stopped = target.stop();
+    if let Some(r) = rec {
+        r.finish()?;
+    }
+    let report = result?;
+    stopped?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_report(&report);
+    }
+    Ok(())
+}
+
+/// Print a probe report as text.
+pub fn print_report(r: &ProbeReport) {
+    println!(
+        "Problem 11b: {} candies ({} red), seed {}; {} views (unseen share of the area {:.1} %)",
+        r.candies,
+        r.reds,
+        r.seed,
+        r.views,
+        r.unseen_fraction * 100.0
+    );
+    println!("  detections per view: {:?}", r.detections_per_view);
+    println!(
+        "{:>3} {:>9} {:>9} {:>9} {:>8} {:>10} {:>9} {:>6}",
+        "#", "x mm", "y mm", "pitch", "nearest", "horiz mm", "3D mm", "hit"
+    );
+    for (i, t) in r.touches.iter().enumerate() {
+        if let Some(why) = &t.skipped {
+            println!("{:>3} skipped: {why}", i + 1);
+            continue;
+        }
+        println!(
+            "{:>3} {:>9.1} {:>9.1} {:>8.0}° {:>8} {:>10.2} {:>9.2} {:>6}",
+            i + 1,
+            t.target[0] * 1000.0,
+            t.target[1] * 1000.0,
+            t.pitch.to_degrees(),
+            t.nearest.as_ref().map_or("-", |(_, c)| c.as_str()),
+            t.horizontal_error_mm,
+            t.error_mm,
+            if t.hit { "yes" } else { "NO" }
+        );
+    }
+    println!(
+        "  touched {} of {} red candies; missed {}, wrong touches {}; touch error max {:.2} mm, mean {:.2} mm; {:.1} s of arm time",
+        r.touches.iter().filter(|t| t.hit).count(),
+        r.reds,
+        r.missed.len(),
+        r.wrong,
+        r.max_error_mm,
+        r.mean_error_mm,
+        r.run_time_s
+    );
+}

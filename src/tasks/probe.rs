@@ -1,0 +1,824 @@
+//! Problem 11b, see and touch: a seeded random scene of candies in the probe area, the
+//! camera moved to as many downward views as the area needs, each image rendered from the
+//! camera's pose (forward kinematics of the measured joint angles), red candies detected and
+//! back-projected onto the table, then for each one an approach, a touch (stylus tip at the
+//! candy's top) and a retract. Every touch is scored against the ground truth in mm.
+
+use std::f64::consts::PI;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use arm_core::ik::{TipTarget, ik_closest};
+use arm_core::{ArmModel, Joints, Pose, forward};
+use arm_vision::camera::{CANDY_CENTRE_HEIGHT_M, pixels_to_plane, world_to_pixels};
+use arm_vision::detect::{Blob, DetectorParams, detect};
+use arm_vision::scene::{Candy, CandyColour, SceneConfig, render_scene};
+use arm_vision::{Image, Intrinsics, PixelFormat};
+use nalgebra::{Point2, Point3, Vector3};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+use crate::plots::{self, Figure, Marker, Series};
+use crate::record::msgs::{
+    CircleAnnotation, Color, ImageAnnotations, Point2 as AnnPoint, TextAnnotation, Time,
+};
+use crate::record::{JointSample, Recorder};
+use crate::tasks::motion::{MOVE_RATE_HZ, Move, plan_tip_move};
+use crate::tasks::target::ArmTarget;
+
+/// The probe area of `spec/ARM.md`: radius 100..190 mm, |azimuth| <= 35 deg.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sector {
+    /// Inner radius, m.
+    pub r_min: f64,
+    /// Outer radius, m.
+    pub r_max: f64,
+    /// Half opening angle, rad.
+    pub half_angle: f64,
+}
+
+impl Sector {
+    /// The course's probe area.
+    #[must_use]
+    pub fn course() -> Self {
+        Sector {
+            r_min: 0.100,
+            r_max: 0.190,
+            half_angle: 35f64.to_radians(),
+        }
+    }
+
+    /// `true` when (x, y) lies in the sector grown by `tol` metres.
+    #[must_use]
+    pub fn contains(&self, x: f64, y: f64, tol: f64) -> bool {
+        let r = x.hypot(y);
+        let a = y.atan2(x).abs();
+        r >= self.r_min - tol && r <= self.r_max + tol && a * r <= self.half_angle * r + tol
+    }
+}
+
+/// Settings of a probe run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProbeConfig {
+    /// Seed of the scene (positions, colours, rendering noise).
+    pub seed: u64,
+    /// Number of candies.
+    pub candies: usize,
+    /// Share of red candies (at least one).
+    pub red_fraction: f64,
+    /// The area.
+    pub sector: Sector,
+    /// Table height, m.
+    pub table_z: f64,
+    /// Highest camera above the table, m (lower ones are tried when out of reach).
+    pub camera_height: f64,
+    /// Distance of the approach point from the touch point, back along the stylus, m.
+    pub approach: f64,
+    /// Time held at each view and each touch before measuring, s.
+    pub hold: f64,
+}
+
+impl Default for ProbeConfig {
+    fn default() -> Self {
+        ProbeConfig {
+            seed: 11,
+            candies: 20,
+            red_fraction: 0.35,
+            sector: Sector::course(),
+            table_z: 0.0,
+            camera_height: 0.150,
+            approach: 0.030,
+            hold: 0.3,
+        }
+    }
+}
+
+/// Candy size of a Smartie (spec/ARM.md), m.
+pub const CANDY_DIAMETER_M: f64 = 0.011;
+/// Candy height, m.
+pub const CANDY_HEIGHT_M: f64 = 0.004;
+/// A touch counts as on a candy when the tip is within this horizontal distance of its
+/// centre, m (its radius).
+pub const HIT_RADIUS_M: f64 = CANDY_DIAMETER_M / 2.0;
+
+/// A seeded scene of `n` candies in the sector, at least 2 mm apart.
+pub fn random_scene(cfg: &ProbeConfig) -> Result<Vec<Candy>> {
+    let mut rng = StdRng::seed_from_u64(cfg.seed);
+    let n = cfg.candies;
+    let reds = ((n as f64 * cfg.red_fraction).round() as usize).clamp(1, n.max(1));
+    let others = [
+        CandyColour::Orange,
+        CandyColour::Pink,
+        CandyColour::Brown,
+        CandyColour::Yellow,
+        CandyColour::Green,
+        CandyColour::Blue,
+    ];
+    let s = &cfg.sector;
+    let mut out: Vec<Candy> = Vec::with_capacity(n);
+    let mut tries = 0usize;
+    while out.len() < n {
+        tries += 1;
+        if tries > 200_000 {
+            anyhow::bail!("cannot place {n} candies 2 mm apart in the probe area; ask for fewer");
+        }
+        // Uniform over the area, with the whole candy inside the sector.
+        let margin = CANDY_DIAMETER_M / 2.0;
+        let r = (rng.random_range((s.r_min + margin).powi(2)..(s.r_max - margin).powi(2))).sqrt();
+        let a = rng.random_range(-s.half_angle..s.half_angle) * (1.0 - margin / r);
+        let (x, y) = (r * a.cos(), r * a.sin());
+        let clear = out
+            .iter()
+            .all(|c| (c.centre.x - x).hypot(c.centre.y - y) >= CANDY_DIAMETER_M + 0.002);
+        if !clear {
+            continue;
+        }
+        let colour = if out.len() < reds {
+            CandyColour::Red
+        } else {
+            others[rng.random_range(0..others.len())]
+        };
+        out.push(Candy {
+            colour,
+            centre: Point3::new(x, y, cfg.table_z + CANDY_HEIGHT_M / 2.0),
+        });
+    }
+    Ok(out)
+}
+
+/// One viewing pose: the tip target and the camera's optical frame there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    /// The joint angles, rad.
+    pub q: Joints,
+    /// Camera optical frame in the base frame.
+    pub camera: Pose,
+}
+
+fn tip_for_camera(
+    model: &ArmModel,
+    cam_xy: (f64, f64),
+    height: f64,
+    pitch: f64,
+    q_ref: &Joints,
+) -> Option<Joints> {
+    // Guess the tip under the camera, then correct by where the camera really ends up.
+    let mut tip = Vector3::new(cam_xy.0, cam_xy.1, height);
+    for _ in 0..3 {
+        let q = ik_closest(model, &TipTarget::new(tip.x, tip.y, tip.z, pitch), q_ref)
+            .ok()?
+            .valid()
+            .ok()?;
+        let cam = forward(model, &q).camera_optical(model).translation.vector;
+        let err = Vector3::new(cam_xy.0, cam_xy.1, height) - cam;
+        if err.norm() < 1e-6 {
+            return Some(q);
+        }
+        tip += err;
+    }
+    let q = ik_closest(model, &TipTarget::new(tip.x, tip.y, tip.z, pitch), q_ref)
+        .ok()?
+        .valid()
+        .ok()?;
+    Some(q)
+}
+
+/// Views looking straight down (stylus vertical) that together see the whole sector
+/// (candies at least `margin_px` inside an image), greedily chosen; returns them and the
+/// share of the sector left unseen.
+pub fn plan_views(
+    model: &ArmModel,
+    cfg: &ProbeConfig,
+    intr: &Intrinsics,
+) -> Result<(Vec<View>, f64)> {
+    let s = &cfg.sector;
+    let zc = cfg.table_z + CANDY_CENTRE_HEIGHT_M;
+    let mut points = Vec::new();
+    let step = 0.004;
+    let mut r = s.r_min;
+    while r <= s.r_max + 1e-9 {
+        let n = ((2.0 * s.half_angle * r) / step).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let a = -s.half_angle + 2.0 * s.half_angle * k as f64 / n as f64;
+            points.push(Point3::new(r * a.cos(), r * a.sin(), zc));
+        }
+        r += step;
+    }
+    let margin = 40.0;
+    let (w, h) = (f64::from(intr.width), f64::from(intr.height));
+    let home = crate::tasks::motion::home();
+    let mut candidates: Vec<(View, Vec<bool>)> = Vec::new();
+    let mut rc = s.r_min;
+    while rc <= s.r_max + 0.03 {
+        let mut a = -s.half_angle;
+        while a <= s.half_angle + 1e-9 {
+            let xy = (rc * a.cos(), rc * a.sin());
+            for pitch_deg in [-90.0f64, -75.0, -60.0] {
+                let mut height = cfg.table_z + cfg.camera_height;
+                while height > cfg.table_z + 0.08 {
+                    if let Some(q) =
+                        tip_for_camera(model, xy, height, pitch_deg.to_radians(), &home)
+                    {
+                        let camera = forward(model, &q).camera_optical(model);
+                        // Only points in front of the camera project.
+                        let inv = camera.inverse();
+                        let front: Vec<usize> = (0..points.len())
+                            .filter(|&i| (inv * points[i]).z > 0.01)
+                            .collect();
+                        let ahead: Vec<Point3<f64>> = front.iter().map(|&i| points[i]).collect();
+                        let px = world_to_pixels(intr, &camera, &ahead)
+                            .context("cannot project the probe area")?;
+                        let mut seen = vec![false; points.len()];
+                        for (&i, p) in front.iter().zip(&px) {
+                            seen[i] = p.x >= margin
+                                && p.x <= w - margin
+                                && p.y >= margin
+                                && p.y <= h - margin;
+                        }
+                        candidates.push((View { q, camera }, seen));
+                        break;
+                    }
+                    height -= 0.01;
+                }
+            }
+            a += 5f64.to_radians();
+        }
+        rc += 0.01;
+    }
+    let mut covered = vec![false; points.len()];
+    let mut views = Vec::new();
+    loop {
+        let best = candidates
+            .iter()
+            .enumerate()
+            .map(|(i, (_, seen))| {
+                let gain = seen
+                    .iter()
+                    .zip(&covered)
+                    .filter(|(s, c)| **s && !**c)
+                    .count();
+                (gain, i)
+            })
+            .max();
+        match best {
+            Some((gain, i)) if gain > 0 => {
+                for (c, s) in covered.iter_mut().zip(&candidates[i].1) {
+                    *c |= *s;
+                }
+                views.push(candidates[i].0);
+            }
+            _ => break,
+        }
+    }
+    let unseen = covered.iter().filter(|c| !**c).count() as f64 / points.len().max(1) as f64;
+    // Sweep across the area: by azimuth of the camera.
+    views.sort_by(|a, b| {
+        let az = |v: &View| {
+            v.camera
+                .translation
+                .vector
+                .y
+                .atan2(v.camera.translation.vector.x)
+        };
+        az(a).total_cmp(&az(b))
+    });
+    Ok((views, unseen))
+}
+
+/// A red candy found in the images, located on the table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Located {
+    /// Where, base frame, m (at the candy centre's height).
+    pub position: [f64; 3],
+    /// Views it was seen in.
+    pub seen_in: usize,
+    /// The view whose measurement was kept (the one nearest the image centre).
+    pub view: usize,
+    /// Pixel in that view.
+    pub pixel: [f64; 2],
+}
+
+/// One touch and its score.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Touch {
+    /// The located candy.
+    pub target: [f64; 3],
+    /// Stylus pitch used, rad.
+    pub pitch: f64,
+    /// Measured tip position at the touch, m.
+    pub tip: [f64; 3],
+    /// The ground-truth candy nearest the tip and its colour.
+    pub nearest: Option<(usize, String)>,
+    /// Horizontal distance from the tip to that candy's centre, mm.
+    pub horizontal_error_mm: f64,
+    /// Distance from the tip to that candy's top centre, mm.
+    pub error_mm: f64,
+    /// `true` when the tip is on a red candy.
+    pub hit: bool,
+    /// Why it was skipped, if it was (out of reach, ...).
+    pub skipped: Option<String>,
+}
+
+/// Everything a probe run found and did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProbeReport {
+    /// Seed of the scene.
+    pub seed: u64,
+    /// Candies in the scene, and how many red.
+    pub candies: usize,
+    /// Red candies in the scene.
+    pub reds: usize,
+    /// Views taken.
+    pub views: usize,
+    /// Share of the sector no view saw.
+    pub unseen_fraction: f64,
+    /// Detections per view.
+    pub detections_per_view: Vec<usize>,
+    /// Red candies located (after merging views).
+    pub located: Vec<Located>,
+    /// Touches.
+    pub touches: Vec<Touch>,
+    /// Ground-truth red candies not touched: index and position, m.
+    pub missed: Vec<(usize, [f64; 3])>,
+    /// Touches that landed on no red candy.
+    pub wrong: usize,
+    /// Largest and mean 3-D touch error over the hits, mm.
+    pub max_error_mm: f64,
+    /// Mean touch error over the hits, mm.
+    pub mean_error_mm: f64,
+    /// Trajectory (virtual or real) time of the run, s.
+    pub run_time_s: f64,
+}
+
+/// The run's clock and sinks.
+struct Runner<'a> {
+    model: &'a ArmModel,
+    target: &'a mut dyn ArmTarget,
+    recorder: Option<&'a mut Recorder>,
+    start_ns: u64,
+    t: f64,
+    realtime: bool,
+    wall0: std::time::Instant,
+    /// The last goal sent (moves start from it, so the goals are continuous).
+    q: Joints,
+}
+
+impl Runner<'_> {
+    fn stamp(&self) -> u64 {
+        self.start_ns + (self.t * 1e9).round() as u64
+    }
+
+    fn cycle(&mut self, q: &Joints, qd: &Joints) -> Result<JointSample> {
+        let dt = 1.0 / MOVE_RATE_HZ;
+        if self.realtime {
+            let due = self.wall0 + std::time::Duration::from_secs_f64(self.t);
+            let now = std::time::Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        let m = self.target.cycle(q, dt)?;
+        let stamp = self.stamp();
+        if let Some(rec) = self.recorder.as_deref_mut() {
+            rec.record_cycle(
+                stamp,
+                &JointSample {
+                    position: *q,
+                    velocity: *qd,
+                    effort: Joints::zeros(),
+                },
+                &m,
+            )?;
+        }
+        self.t += dt;
+        self.q = *q;
+        Ok(m)
+    }
+
+    fn run(&mut self, mv: &Move) -> Result<()> {
+        for (_, s) in &mv.samples {
+            self.cycle(&s.q, &s.qd)?;
+        }
+        Ok(())
+    }
+
+    /// Hold `q` for `seconds`; returns the last measurement.
+    fn hold(&mut self, q: &Joints, seconds: f64) -> Result<JointSample> {
+        let n = (seconds * MOVE_RATE_HZ).ceil().max(1.0) as usize;
+        let mut last = None;
+        for _ in 0..n {
+            last = Some(self.cycle(q, &Joints::zeros())?);
+        }
+        last.context("empty hold")
+    }
+
+    fn go(&mut self, target: &TipTarget, table_z: f64) -> Result<Joints> {
+        let mv = plan_tip_move(self.model, &self.q, target, table_z)?;
+        self.run(&mv)?;
+        mv.end().context("empty move")
+    }
+}
+
+fn bgr_to_rgb(img: &Image) -> Vec<u8> {
+    let mut out = Vec::with_capacity(img.width * img.height * 3);
+    match img.format {
+        PixelFormat::Bgr => {
+            for px in img.data.chunks_exact(3) {
+                out.extend_from_slice(&[px[2], px[1], px[0]]);
+            }
+        }
+        _ => {
+            for px in img.data.chunks_exact(3) {
+                out.extend_from_slice(px);
+            }
+        }
+    }
+    out
+}
+
+fn jpeg(rgb: &[u8], width: usize, height: usize) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 85);
+    enc.encode(
+        rgb,
+        u32::try_from(width).context("image too wide")?,
+        u32::try_from(height).context("image too tall")?,
+        image::ColorType::Rgb8,
+    )
+    .context("cannot encode the camera image")?;
+    Ok(out)
+}
+
+fn touching_border(b: &Blob, w: usize, h: usize) -> bool {
+    let [x, y, bw, bh] = b.bbox;
+    x <= 2 || y <= 2 || (x + bw) as usize >= w - 2 || (y + bh) as usize >= h - 2
+}
+
+/// Run the see-and-touch loop on `target`. Plots (camera images with detections, a map)
+/// go to `plots_dir` when given.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear sequence: views, detection, merge, touches, scoring"
+)]
+pub fn run_probe(
+    model: &ArmModel,
+    cfg: &ProbeConfig,
+    target: &mut dyn ArmTarget,
+    recorder: Option<&mut Recorder>,
+    start_ns: u64,
+    realtime: bool,
+    plots_dir: Option<&Path>,
+) -> Result<ProbeReport> {
+    let truth = random_scene(cfg)?;
+    let intr = Intrinsics::c270();
+    let (views, unseen) = plan_views(model, cfg, &intr)?;
+    let q0 = target.read()?.position;
+    let mut run = Runner {
+        model,
+        target,
+        recorder,
+        start_ns,
+        t: 0.0,
+        realtime,
+        wall0: std::time::Instant::now(),
+        q: q0,
+    };
+    let params = DetectorParams::red();
+    let mut detections: Vec<(usize, Point3<f64>, Point2<f64>, f64)> = Vec::new();
+    let mut per_view = Vec::new();
+    let centre = Point2::new(intr.cx, intr.cy);
+    for (k, view) in views.iter().enumerate() {
+        let mv = crate::tasks::motion::plan_joint_move(
+            model,
+            &run.q,
+            &view.q,
+            crate::tasks::motion::move_duration(&run.q, &view.q),
+            cfg.table_z,
+        )
+        .with_context(|| format!("cannot move to view {}", k + 1))?;
+        run.run(&mv)?;
+        let m = run.hold(&view.q, cfg.hold)?;
+        // The image is taken where the arm measures itself to be.
+        let camera = forward(model, &m.position).camera_optical(model);
+        let mut sc = SceneConfig::new(cfg.seed.wrapping_mul(31).wrapping_add(k as u64), camera);
+        sc.intrinsics = intr;
+        sc.table_z = cfg.table_z;
+        sc.candies = Some(truth.clone());
+        let scene = render_scene(&sc).with_context(|| format!("cannot render view {}", k + 1))?;
+        let blobs = detect(&scene.image.view()?, &params)
+            .with_context(|| format!("detection failed in view {}", k + 1))?;
+        let kept: Vec<&Blob> = blobs
+            .iter()
+            .filter(|b| !touching_border(b, scene.image.width, scene.image.height))
+            .collect();
+        let pixels: Vec<Point2<f64>> = kept.iter().map(|b| b.centroid_px).collect();
+        let world =
+            pixels_to_plane(&intr, &camera, &pixels, cfg.table_z + CANDY_CENTRE_HEIGHT_M)
+                .with_context(|| format!("cannot back-project the detections of view {}", k + 1))?;
+        per_view.push(world.len());
+        for (p, px) in world.iter().zip(&pixels) {
+            if cfg.sector.contains(p.x, p.y, 0.015) {
+                detections.push((k, *p, *px, (px - centre).norm()));
+            }
+        }
+        let stamp = run.stamp();
+        let rgb = bgr_to_rgb(&scene.image);
+        if let Some(rec) = run.recorder.as_deref_mut() {
+            rec.record_image(
+                stamp,
+                "jpeg",
+                jpeg(&rgb, scene.image.width, scene.image.height)?,
+            )?;
+            let ts = Time::from_nanos(stamp);
+            let green = Color {
+                r: 0.1,
+                g: 0.9,
+                b: 0.2,
+                a: 1.0,
+            };
+            let ann = ImageAnnotations {
+                circles: kept
+                    .iter()
+                    .map(|b| CircleAnnotation {
+                        timestamp: ts,
+                        position: AnnPoint {
+                            x: b.centroid_px.x,
+                            y: b.centroid_px.y,
+                        },
+                        diameter: 2.0 * (b.area_px / PI).sqrt() + 8.0,
+                        thickness: 3.0,
+                        fill_color: Color::default(),
+                        outline_color: green,
+                    })
+                    .collect(),
+                points: Vec::new(),
+                texts: world
+                    .iter()
+                    .zip(&kept)
+                    .map(|(w, b)| TextAnnotation {
+                        timestamp: ts,
+                        position: AnnPoint {
+                            x: b.centroid_px.x + 30.0,
+                            y: b.centroid_px.y - 30.0,
+                        },
+                        text: format!("({:.1}, {:.1}) mm", w.x * 1000.0, w.y * 1000.0),
+                        font_size: 24.0,
+                        text_color: green,
+                        background_color: Color {
+                            r: 0.0,
+                            g: 0.0,
+                            b: 0.0,
+                            a: 0.5,
+                        },
+                    })
+                    .collect(),
+            };
+            rec.record_annotations(stamp, &ann)?;
+        }
+        if let Some(dir) = plots_dir {
+            let markers: Vec<Marker> = kept
+                .iter()
+                .zip(&world)
+                .map(|(b, w)| {
+                    let ok = truth.iter().any(|c| {
+                        c.colour == CandyColour::Red
+                            && (c.centre.x - w.x).hypot(c.centre.y - w.y) < HIT_RADIUS_M
+                    });
+                    Marker {
+                        x: b.centroid_px.x,
+                        y: b.centroid_px.y,
+                        radius: (b.area_px / PI).sqrt() + 6.0,
+                        label: format!("({:.0}, {:.0}) mm", w.x * 1000.0, w.y * 1000.0),
+                        ok,
+                    }
+                })
+                .collect();
+            plots::save_image(
+                dir,
+                &format!("probe_view_{}", k + 1),
+                &format!(
+                    "view {} of {}: {} red candies detected",
+                    k + 1,
+                    views.len(),
+                    kept.len()
+                ),
+                &rgb,
+                u32::try_from(scene.image.width).context("image too wide")?,
+                u32::try_from(scene.image.height).context("image too tall")?,
+                &markers,
+            )?;
+        }
+    }
+    // Merge the views: one candy per cluster, measured in the view nearest its centre.
+    let mut located: Vec<Located> = Vec::new();
+    let mut best_dist: Vec<f64> = Vec::new();
+    for (k, p, px, d) in &detections {
+        match located
+            .iter()
+            .position(|l| (l.position[0] - p.x).hypot(l.position[1] - p.y) < 0.006)
+        {
+            Some(i) => {
+                located[i].seen_in += 1;
+                if *d < best_dist[i] {
+                    best_dist[i] = *d;
+                    located[i].position = [p.x, p.y, p.z];
+                    located[i].view = *k;
+                    located[i].pixel = [px.x, px.y];
+                }
+            }
+            None => {
+                located.push(Located {
+                    position: [p.x, p.y, p.z],
+                    seen_in: 1,
+                    view: *k,
+                    pixel: [px.x, px.y],
+                });
+                best_dist.push(*d);
+            }
+        }
+    }
+    located.sort_by(|a, b| {
+        a.position[1]
+            .atan2(a.position[0])
+            .total_cmp(&b.position[1].atan2(b.position[0]))
+    });
+    // Touch each.
+    let top_z = cfg.table_z + CANDY_HEIGHT_M;
+    let mut touches = Vec::new();
+    for l in &located {
+        let (x, y) = (l.position[0], l.position[1]);
+        let az = y.atan2(x);
+        let mut plan = None;
+        for deg in [-90.0f64, -80.0, -70.0, -60.0, -50.0, -45.0] {
+            let pitch = deg.to_radians();
+            let axis = Vector3::new(az.cos() * pitch.cos(), az.sin() * pitch.cos(), pitch.sin());
+            let touch = TipTarget::new(x, y, top_z, pitch);
+            let above = touch.position - axis * cfg.approach;
+            let approach = TipTarget::new(above.x, above.y, above.z, pitch);
+            let ok = |t: &TipTarget| {
+                ik_closest(model, t, &run.q)
+                    .ok()
+                    .and_then(|s| s.valid().ok())
+                    .is_some()
+            };
+            if ok(&touch) && ok(&approach) {
+                plan = Some((pitch, touch, approach));
+                break;
+            }
+        }
+        let Some((pitch, touch, approach)) = plan else {
+            touches.push(Touch {
+                target: l.position,
+                pitch: f64::NAN,
+                tip: [f64::NAN; 3],
+                nearest: None,
+                horizontal_error_mm: f64::NAN,
+                error_mm: f64::NAN,
+                hit: false,
+                skipped: Some("out of reach with a pitch between -90 and -45 deg".to_owned()),
+            });
+            continue;
+        };
+        run.go(&approach, cfg.table_z)?;
+        let q_touch = run.go(&touch, cfg.table_z)?;
+        let mut goal = q_touch;
+        let mut m = run.hold(&goal, cfg.hold)?;
+        // The servos sag under the arm's weight (P-like compliance): correct the goal by
+        // what the encoders measure, twice, within the limits.
+        for _ in 0..2 {
+            let next = goal + (q_touch - m.position);
+            if model.check_limits(&next).is_err() {
+                break;
+            }
+            goal = next;
+            m = run.hold(&goal, cfg.hold)?;
+        }
+        let tip = forward(model, &m.position).stylus(model).translation.vector;
+        run.go(&approach, cfg.table_z)?;
+        let nearest = truth
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (i, (c.centre.x - tip.x).hypot(c.centre.y - tip.y)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let (nearest, horiz, err, hit) = match nearest {
+            Some((i, dh)) => {
+                let c = &truth[i];
+                let top = Vector3::new(c.centre.x, c.centre.y, top_z);
+                (
+                    Some((i, c.colour.name().to_owned())),
+                    dh * 1000.0,
+                    (tip - top).norm() * 1000.0,
+                    dh < HIT_RADIUS_M && c.colour == CandyColour::Red,
+                )
+            }
+            None => (None, f64::NAN, f64::NAN, false),
+        };
+        touches.push(Touch {
+            target: l.position,
+            pitch,
+            tip: [tip.x, tip.y, tip.z],
+            nearest,
+            horizontal_error_mm: horiz,
+            error_mm: err,
+            hit,
+            skipped: None,
+        });
+    }
+    let reds: Vec<usize> = truth
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.colour == CandyColour::Red)
+        .map(|(i, _)| i)
+        .collect();
+    let missed = reds
+        .iter()
+        .filter(|i| {
+            !touches
+                .iter()
+                .any(|t| t.hit && t.nearest.as_ref().is_some_and(|(n, _)| n == *i))
+        })
+        .map(|i| {
+            (
+                *i,
+                [truth[*i].centre.x, truth[*i].centre.y, truth[*i].centre.z],
+            )
+        })
+        .collect();
+    let hits: Vec<f64> = touches
+        .iter()
+        .filter(|t| t.hit)
+        .map(|t| t.error_mm)
+        .collect();
+    let wrong = touches
+        .iter()
+        .filter(|t| t.skipped.is_none() && !t.hit)
+        .count();
+    if let Some(dir) = plots_dir {
+        write_map(dir, &truth, &touches, cfg)?;
+    }
+    Ok(ProbeReport {
+        seed: cfg.seed,
+        candies: truth.len(),
+        reds: reds.len(),
+        views: views.len(),
+        unseen_fraction: unseen,
+        detections_per_view: per_view,
+        located,
+        touches,
+        missed,
+        wrong,
+        max_error_mm: hits.iter().copied().fold(0.0, f64::max),
+        mean_error_mm: if hits.is_empty() {
+            0.0
+        } else {
+            hits.iter().sum::<f64>() / hits.len() as f64
+        },
+        run_time_s: run.t,
+    })
+}
+
+fn write_map(dir: &Path, truth: &[Candy], touches: &[Touch], cfg: &ProbeConfig) -> Result<()> {
+    let mm = |v: f64| v * 1000.0;
+    let s = &cfg.sector;
+    let mut outline = Vec::new();
+    for k in 0..=40 {
+        let a = -s.half_angle + 2.0 * s.half_angle * f64::from(k) / 40.0;
+        outline.push((mm(s.r_max * a.cos()), mm(s.r_max * a.sin())));
+    }
+    for k in (0..=40).rev() {
+        let a = -s.half_angle + 2.0 * s.half_angle * f64::from(k) / 40.0;
+        outline.push((mm(s.r_min * a.cos()), mm(s.r_min * a.sin())));
+    }
+    outline.push(outline[0]);
+    let pts = |red: bool| -> Vec<(f64, f64)> {
+        truth
+            .iter()
+            .filter(|c| (c.colour == CandyColour::Red) == red)
+            .map(|c| (mm(c.centre.x), mm(c.centre.y)))
+            .collect()
+    };
+    let mut fig = Figure::new(
+        "probe_map",
+        "Problem 11b: candies on the table and where the stylus touched",
+        "x0, mm",
+        "y0, mm",
+    )
+    .with(Series::line("red candies (truth)", pts(true)).with_mark(plots::Mark::Points))
+    .with(Series::line("other candies (truth)", pts(false)).with_mark(plots::Mark::Crosses))
+    .with(
+        Series::line(
+            "measured tip at each touch",
+            touches
+                .iter()
+                .filter(|t| t.skipped.is_none())
+                .map(|t| (mm(t.tip[0]), mm(t.tip[1])))
+                .collect(),
+        )
+        .with_mark(plots::Mark::Crosses),
+    )
+    .with(Series::line("probe area", outline).with_mark(plots::Mark::Reference));
+    fig.equal_aspect = true;
+    plots::save(&fig, dir)?;
+    Ok(())
+}
