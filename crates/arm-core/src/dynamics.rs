@@ -168,9 +168,12 @@ fn mass_matrix_derivatives_of(t: &ComTerms) -> [MassMatrix; 4] {
     dd
 }
 
-#[inline]
-fn coriolis_of(dd: &[MassMatrix; 4], qd: &Joints) -> Matrix4<f64> {
-    // c_kj = 1/2 sum_i (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) qd_i
+/// The Christoffel form from the full derivative tensor:
+/// `c_kj = 1/2 sum_i (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) q'_i`, with `dd[i] = dD/dq_i`
+/// (from [`mass_matrix_derivatives`]). [`coriolis_matrix`] computes the same matrix
+/// without forming the tensor.
+#[must_use]
+pub fn christoffel_coriolis(dd: &[MassMatrix; 4], qd: &Joints) -> Matrix4<f64> {
     let mut c = Matrix4::zeros();
     for k in 0..4 {
         for j in 0..4 {
@@ -184,13 +187,91 @@ fn coriolis_of(dd: &[MassMatrix; 4], qd: &Joints) -> Matrix4<f64> {
     c
 }
 
+/// The Christoffel sum contracted with `q'` before it is formed:
+/// `C = 1/2 (D' + G - G^T)` with `D' = sum_i dD/dq_i q'_i` and `G_kj = d(D q')_k / dq_j`
+/// (q' held fixed), both from the same analytic derivatives of the CoM Jacobians and the
+/// rotated inertias as [`mass_matrix_derivatives`], but as directional derivatives: per
+/// link a few prefix sums of joint axes and velocities replace the 4x4x4 tensor.
+#[inline]
+fn coriolis_of(t: &ComTerms, qd: &Joints) -> Matrix4<f64> {
+    let z = &t.z;
+    // w_lt[j] = sum_{l<j} z_l qd_l: angular velocity of the link that carries axis j.
+    let mut w_lt = [Vector3::zeros(); 5];
+    for j in 0..4 {
+        w_lt[j + 1] = w_lt[j] + z[j] * qd[j];
+    }
+    // dz_j/dt
+    let zd: [Vector3<f64>; 4] = core::array::from_fn(|k| w_lt[k].cross(&z[k]));
+    let mut ddot = Matrix4::zeros(); // D', upper triangle
+    let mut g = Matrix4::zeros(); // G
+    for i in 0..4 {
+        let n = i + 1;
+        let m = t.mass[i];
+        let jv = &t.jv[i];
+        let iz = &t.iz[i];
+        // v_ge[j] = sum_{j<=l<=i} Jv_l qd_l (v_ge[0] is the CoM velocity)
+        let mut v_ge = [Vector3::zeros(); 5];
+        for j in (0..n).rev() {
+            v_ge[j] = v_ge[j + 1] + jv[j] * qd[j];
+        }
+        let v = v_ge[0];
+        let omega = w_lt[n];
+        let mut i_omega = Vector3::zeros();
+        for l in 0..n {
+            i_omega += iz[l] * qd[l];
+        }
+        let mut jvd = [Vector3::zeros(); 4]; // d(Jv_k)/dt
+        let mut jxv = [Vector3::zeros(); 4]; // Jv_k x v
+        let mut dv = [Vector3::zeros(); 4]; // dv/dq_j
+        let mut zx_io = [Vector3::zeros(); 4]; // z_j x I omega
+        let mut zx_w = [Vector3::zeros(); 4]; // z_j x omega_(<=j)
+        let mut w_x_iz = [Vector3::zeros(); 4]; // omega x I z_k
+        let mut w_x_z = [Vector3::zeros(); 4]; // omega x z_k
+        for k in 0..n {
+            jvd[k] = w_lt[k + 1].cross(&jv[k]) + z[k].cross(&v_ge[k + 1]);
+            jxv[k] = jv[k].cross(&v);
+            dv[k] = z[k].cross(&v_ge[k]) + w_lt[k].cross(&jv[k]);
+            zx_io[k] = z[k].cross(&i_omega);
+            zx_w[k] = z[k].cross(&w_lt[k + 1]);
+            w_x_iz[k] = omega.cross(&iz[k]);
+            w_x_z[k] = omega.cross(&z[k]);
+        }
+        for k in 0..n {
+            for j in k..n {
+                // d/dt (m Jv_k . Jv_j + z_k . I z_j), with dI/dt = [w]x I - I [w]x
+                ddot[(k, j)] += m * (jvd[k].dot(&jv[j]) + jv[k].dot(&jvd[j]))
+                    + zd[k].dot(&iz[j])
+                    + iz[k].dot(&zd[j])
+                    + z[k].dot(&w_x_iz[j])
+                    - iz[k].dot(&w_x_z[j]);
+            }
+            for j in 0..n {
+                // d/dq_j of (m Jv_k . v + z_k . I omega)
+                let djv_v = if j <= k {
+                    z[j].dot(&jxv[k])
+                } else {
+                    z[k].dot(&jxv[j])
+                };
+                let mut r =
+                    m * (djv_v + jv[k].dot(&dv[j])) + z[k].dot(&zx_io[j]) - iz[k].dot(&zx_w[j]);
+                if j < k {
+                    r += z[j].dot(&zx_io[k]);
+                }
+                g[(k, j)] += r;
+            }
+        }
+    }
+    symmetrize_upper(&mut ddot);
+    (ddot + g - g.transpose()) * 0.5
+}
+
 /// The Coriolis and centrifugal matrix C(q, q') from the Christoffel symbols of the first
-/// kind, `c_kj = 1/2 sum_i (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) q'_i`, N m s; with this
-/// choice `D' - 2C` is skew-symmetric.
+/// kind, `c_kj = 1/2 sum_i (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) q'_i`, N m s, with the
+/// analytic derivatives of D (no finite differences), summed in the contracted form
+/// `1/2 (D' + G - G^T)`, `G = d(D q')/dq`. With this choice `D' - 2C` is skew-symmetric.
 #[must_use]
 pub fn coriolis_matrix(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Matrix4<f64> {
-    let dd = mass_matrix_derivatives(model, kin);
-    coriolis_of(&dd, qd)
+    coriolis_of(&com_terms(model, kin), qd)
 }
 
 #[inline]
@@ -261,10 +342,9 @@ impl Lagrangian {
 #[must_use]
 pub fn lagrangian(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Lagrangian {
     let t = com_terms(model, kin);
-    let dd = mass_matrix_derivatives_of(&t);
     Lagrangian {
         d: mass_matrix_of(&t),
-        c: coriolis_of(&dd, qd),
+        c: coriolis_of(&t, qd),
         g: gravity_of(model, &t),
     }
 }

@@ -3,8 +3,9 @@
 
 use arm_core::circle::{Circle, circle_configurations};
 use arm_core::dynamics::{
-    ArmState, coriolis_matrix, forward_dynamics, gravity, inverse_dynamics, lagrangian,
-    mass_matrix, mass_matrix_derivatives, mass_matrix_rate, rk4_step, simulate, total_energy,
+    ArmState, christoffel_coriolis, coriolis_matrix, forward_dynamics, gravity, inverse_dynamics,
+    lagrangian, mass_matrix, mass_matrix_derivatives, mass_matrix_rate, rk4_step, simulate,
+    total_energy,
 };
 use arm_core::ik::Branch;
 use arm_core::rnea::{rnea, rnea_with_gravity};
@@ -380,4 +381,18 @@ fn dynamics_do_not_allocate() {
         std::hint::black_box((d, c, g, a, s));
     });
     assert_eq!(n, 0);
+}
+
+#[test]
+fn contracted_coriolis_equals_the_christoffel_sum_over_the_tensor() {
+    let m = ArmModel::dtu();
+    let mut r = rng(109);
+    for _ in 0..500 {
+        let (q, qd, _) = random_state(&mut r, &m);
+        let kin = forward(&m, &q);
+        let fast = coriolis_matrix(&m, &kin, &qd);
+        let full = christoffel_coriolis(&mass_matrix_derivatives(&m, &kin), &qd);
+        let tol = 1e-13 * full.abs().max();
+        assert!((fast - full).abs().max() <= tol, "{fast} vs {full}");
+    }
 }
