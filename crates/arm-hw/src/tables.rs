@@ -3,6 +3,12 @@
 
 use crate::protocol::Protocol;
 
+/// Round half away from zero (`f64::round` needs std).
+#[inline]
+fn round(x: f64) -> f64 {
+    libm::round(x)
+}
+
 /// Who may access a register.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Access {
@@ -85,7 +91,7 @@ macro_rules! table {
 
 /// ROBOTIS AX-12A on Protocol 1.0 (model number 12).
 pub mod ax12a {
-    use super::{Access, Area, Register};
+    use super::{Access, Area, Register, round};
 
     table! {
         /// Every register, by address.
@@ -188,9 +194,8 @@ pub mod ax12a {
     /// A Present Speed value from a signed speed (rad/s).
     #[must_use]
     pub fn speed_raw(rad_s: f64) -> i32 {
-        let mag = (rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT)
-            .round()
-            .min(1023.0) as i32;
+        let mag =
+            round(rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT).min(1023.0) as i32;
         if rad_s < 0.0 { mag | 0x400 } else { mag }
     }
 
@@ -198,7 +203,7 @@ pub mod ax12a {
     /// at or above the no-load speed.
     #[must_use]
     pub fn moving_speed_raw(limit_rad_s: f64) -> i32 {
-        let units = (limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT).round();
+        let units = round(limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT);
         if !units.is_finite() || units >= 1023.0 {
             0
         } else {
@@ -216,7 +221,7 @@ pub mod ax12a {
     /// A Present Load value from a signed fraction of stall torque.
     #[must_use]
     pub fn load_raw(fraction: f64) -> i32 {
-        let mag = (fraction.abs() * 1023.0).round().min(1023.0) as i32;
+        let mag = round(fraction.abs() * 1023.0).min(1023.0) as i32;
         if fraction < 0.0 { mag | 0x400 } else { mag }
     }
 
@@ -241,7 +246,7 @@ pub mod ax12a {
 
 /// ROBOTIS XL430-W250 on Protocol 2.0 (model number 1060).
 pub mod xl430 {
-    use super::{Access, Area, Register};
+    use super::{Access, Area, Register, round};
 
     table! {
         /// Every register, by address.
@@ -391,13 +396,13 @@ pub mod xl430 {
     /// A velocity value from rad/s.
     #[must_use]
     pub fn speed_raw(rad_s: f64) -> i32 {
-        (rad_s * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT).round() as i32
+        round(rad_s * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT) as i32
     }
 
     /// The Profile Velocity value for a speed limit in rad/s (0 = no limit).
     #[must_use]
     pub fn profile_velocity_raw(limit_rad_s: f64) -> i32 {
-        let units = (limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT).round();
+        let units = round(limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT);
         if !units.is_finite() || units >= 32767.0 {
             0
         } else {
@@ -414,7 +419,7 @@ pub mod xl430 {
     /// A Present Load value from a signed fraction of stall torque.
     #[must_use]
     pub fn load_raw(fraction: f64) -> i32 {
-        (fraction * 1000.0).round().clamp(-1000.0, 1000.0) as i32
+        round(fraction * 1000.0).clamp(-1000.0, 1000.0) as i32
     }
 
     /// Volts from a Present Input Voltage value.
@@ -722,7 +727,7 @@ impl Model {
                 if bps == 0 {
                     return None;
                 }
-                let raw = (2_000_000.0 / f64::from(bps) - 1.0).round();
+                let raw = round(2_000_000.0 / f64::from(bps) - 1.0);
                 if !(0.0..=254.0).contains(&raw) {
                     return None;
                 }
