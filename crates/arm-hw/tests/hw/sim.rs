@@ -292,14 +292,16 @@ fn serial_transport_over_the_pty_server() {
     assert!(path.starts_with("/dev/pts/"), "{path}");
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    let handle = std::thread::spawn(move || server.run(&flag, |_| {}).map(|s| (s.packets, s.replies)));
+    let handle =
+        std::thread::spawn(move || server.run(&flag, |_| {}).map(|s| (s.packets, s.replies)));
     let t = SerialTransport::open(&path, 1_000_000).unwrap();
     let mut bus = Bus::new(t, Protocol::V2);
     // Real threads and a real clock: leave room for the scheduler.
     bus.config_mut().margin = Duration::from_millis(200);
     assert_eq!(bus.ping(3).unwrap().model_number, Some(1060));
     let mut out = [0u8; 16];
-    bus.read_group(132, 4, &[1, 2, 3, 4], &mut out, GroupRead::FastSync).unwrap();
+    bus.read_group(132, 4, &[1, 2, 3, 4], &mut out, GroupRead::FastSync)
+        .unwrap();
     for k in 0..4 {
         let p = i32::from_le_bytes([out[4 * k], out[4 * k + 1], out[4 * k + 2], out[4 * k + 3]]);
         assert!((p - 2048).abs() <= 5, "servo {} at {p}", k + 1);
