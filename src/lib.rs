@@ -6,5 +6,6 @@ pub mod cmd;
 pub mod model_file;
 pub mod plots;
 pub mod record;
+pub mod report;
 pub mod tasks;
 pub mod urdf;

@@ -33,6 +33,8 @@ enum Command {
     Home(arm::cmd::motion::HomeArgs),
     /// Problem 11b: find the red candies with the camera and touch each (simulated arm).
     Probe(arm::cmd::probe::ProbeArgs),
+    /// Write the assignment's answers (problems 1-10, 11b) as Markdown with figures.
+    Report(arm::cmd::report::ReportArgs),
     /// Find the servos on a bus (port or simulated), over baud rates and both protocols.
     Scan(arm::cmd::hw::ScanArgs),
     /// The simulated servo bus (`sim serve`: on a pseudo-terminal for any Dynamixel client).
@@ -56,6 +58,7 @@ fn main() -> ExitCode {
         Command::Move(a) => arm::cmd::motion::run_move_cmd(&a),
         Command::Home(a) => arm::cmd::motion::run_home(&a),
         Command::Probe(a) => arm::cmd::probe::run(&a),
+        Command::Report(a) => arm::cmd::report::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,3 +7,4 @@ pub mod urdf;
 pub mod motion;
 pub mod hw;
 pub mod probe;
+pub mod report;

@@ -1,0 +1,68 @@
+//! `arm-cli report --out DIR`: the assignment's answers as a Markdown report with figures.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+
+use crate::model_file;
+use crate::record::now_ns;
+use crate::report::{ReportInputs, write_report};
+use crate::tasks::probe::{ProbeConfig, run_probe};
+use crate::tasks::target::{TargetArgs, open_target};
+
+/// Arguments of `arm-cli report`.
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// Folder for `report.md` and its `figures/`.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Arm model file (TOML) instead of the built-in DTU arm.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Skip the simulated probe run of problem 11b.
+    #[arg(long)]
+    pub no_probe: bool,
+    /// Seed of the probe scene.
+    #[arg(long, default_value_t = 11)]
+    pub seed: u64,
+}
+
+/// Run `arm-cli report`.
+pub fn run(args: &ReportArgs) -> Result<()> {
+    let model = model_file::load_model(args.model.as_deref())?;
+    let probe_config = ProbeConfig {
+        seed: args.seed,
+        ..ProbeConfig::default()
+    };
+    let probe = if args.no_probe {
+        None
+    } else {
+        let mut target = open_target(&model, &TargetArgs::default(), true)?;
+        let r = run_probe(
+            &model,
+            &probe_config,
+            target.as_mut(),
+            None,
+            now_ns(),
+            false,
+            Some(&args.out.join("figures")),
+        );
+        target.stop()?;
+        Some(r?)
+    };
+    let path = write_report(
+        &ReportInputs {
+            model,
+            model_source: args.model.as_ref().map_or_else(
+                || "the built-in DTU arm, models/dtu.toml".to_owned(),
+                |p| p.display().to_string(),
+            ),
+            probe,
+            probe_config,
+        },
+        &args.out,
+    )?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
