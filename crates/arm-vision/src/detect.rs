@@ -54,6 +54,9 @@ pub struct DetectorParams {
     /// Cores of a blob are where the distance to its edge exceeds this fraction of the
     /// largest distance; each core becomes one candy.
     pub split_core_fraction: f64,
+    /// Compute the exact mask only around places a 4x subsampled frame flags (same
+    /// result, several times faster on a sparse table; needs `open_px >= 5`).
+    pub coarse_to_fine: bool,
 }
 
 impl Default for DetectorParams {
@@ -90,6 +93,7 @@ impl DetectorParams {
             min_convexity: 0.75,
             split_below_convexity: 0.93,
             split_core_fraction: 0.5,
+            coarse_to_fine: true,
         }
     }
 
@@ -261,7 +265,156 @@ fn kernel(side: u32) -> Result<Mat> {
     )?)
 }
 
+/// The colour mask after morphology as one frame-sized matrix.
 fn mask(m: &Mat, format: PixelFormat, params: &DetectorParams) -> Result<Mat> {
+    let parts = masks(m, format, params)?;
+    let mut full =
+        Mat::new_rows_cols_with_default(m.rows(), m.cols(), cvcore::CV_8UC1, Scalar::all(0.0))?;
+    for (off, part) in parts {
+        let r = Rect::new(off.x, off.y, part.cols(), part.rows());
+        let mut dst = Mat::roi_mut(&mut full, r)?;
+        part.copy_to(&mut dst)?;
+    }
+    Ok(full)
+}
+
+/// The colour mask after morphology, as disjoint windows `(top-left corner, mask)`: the
+/// whole frame, or (coarse-to-fine) only where a 4x subsampled frame shows the colour.
+///
+/// A region that survives an opening of >= 5 px contains a 5x5 block, hence a sample of
+/// the subsampled frame, so the windows hold every region of the whole-frame mask; each
+/// window's border band, where morphology sees the window's edge, is cleared (its
+/// margin is wide enough that no region reaches it).
+fn masks(m: &Mat, format: PixelFormat, params: &DetectorParams) -> Result<Vec<(Point, Mat)>> {
+    const STEP: i32 = 4;
+    let (w, h) = (m.cols(), m.rows());
+    if !params.coarse_to_fine || params.open_px < 5 || w < 16 * STEP || h < 16 * STEP {
+        return Ok(vec![(Point::new(0, 0), mask_full(m, format, params)?)]);
+    }
+    let mut small = Mat::default();
+    imgproc::resize(
+        m,
+        &mut small,
+        Size::new(w / STEP, h / STEP),
+        0.0,
+        0.0,
+        imgproc::INTER_NEAREST,
+    )?;
+    let coarse = mask_raw(&small, format, params)?;
+    let mut labels = Mat::default();
+    let mut stats = Mat::default();
+    let mut cents = Mat::default();
+    let n = imgproc::connected_components_with_stats(
+        &coarse,
+        &mut labels,
+        &mut stats,
+        &mut cents,
+        8,
+        cvcore::CV_32S,
+    )?;
+    // Speckled frames (colour noise everywhere): the whole frame is cheaper.
+    if n > 300 {
+        return Ok(vec![(Point::new(0, 0), mask_full(m, format, params)?)]);
+    }
+    #[allow(clippy::cast_possible_wrap, reason = "validated <= 101")]
+    let reach = (params.open_px + params.close_px) as i32 + 4;
+    let outer = 2 * reach + STEP + 2;
+    let (sx, sy) = (
+        f64::from(w) / f64::from(small.cols()),
+        f64::from(h) / f64::from(small.rows()),
+    );
+    let frame = Rect::new(0, 0, w, h);
+    let mut wins: Vec<Rect> = Vec::with_capacity(usize::try_from(n).unwrap_or(0));
+    for i in 1..n {
+        let l = f64::from(*stats.at_2d::<i32>(i, imgproc::CC_STAT_LEFT)?);
+        let t = f64::from(*stats.at_2d::<i32>(i, imgproc::CC_STAT_TOP)?);
+        let bw = f64::from(*stats.at_2d::<i32>(i, imgproc::CC_STAT_WIDTH)?);
+        let bh = f64::from(*stats.at_2d::<i32>(i, imgproc::CC_STAT_HEIGHT)?);
+        #[allow(clippy::cast_possible_truncation, reason = "pixel coordinates")]
+        let (x0, y0, x1, y1) = (
+            (l * sx).floor() as i32 - outer,
+            (t * sy).floor() as i32 - outer,
+            ((l + bw) * sx).ceil() as i32 + outer,
+            ((t + bh) * sy).ceil() as i32 + outer,
+        );
+        wins.push(Rect::new(x0, y0, x1 - x0, y1 - y0) & frame);
+    }
+    // Merge overlapping windows so that every region lies in exactly one.
+    let mut merged = true;
+    while merged {
+        merged = false;
+        'outer: for i in 0..wins.len() {
+            for j in i + 1..wins.len() {
+                if (wins[i] & wins[j]).area() > 0 {
+                    wins[i] = wins[i] | wins[j];
+                    wins.swap_remove(j);
+                    merged = true;
+                    break 'outer;
+                }
+            }
+        }
+    }
+    let band = reach;
+    let mut out = Vec::with_capacity(wins.len());
+    for win in wins {
+        let sub = Mat::roi(m, win)?;
+        let mut part = mask_full(&sub, format, params)?;
+        let (ww, wh) = (win.width, win.height);
+        let mut clear = Vec::new();
+        if win.x > 0 {
+            clear.push(Rect::new(0, 0, band.min(ww), wh));
+        }
+        if win.y > 0 {
+            clear.push(Rect::new(0, 0, ww, band.min(wh)));
+        }
+        if win.x + ww < w {
+            clear.push(Rect::new((ww - band).max(0), 0, band.min(ww), wh));
+        }
+        if win.y + wh < h {
+            clear.push(Rect::new(0, (wh - band).max(0), ww, band.min(wh)));
+        }
+        for r in clear {
+            Mat::roi_mut(&mut part, r)?.set_to(&Scalar::all(0.0), &cvcore::no_array())?;
+        }
+        out.push((Point::new(win.x, win.y), part));
+    }
+    Ok(out)
+}
+
+/// The colour mask after morphology, computed on every pixel of `m`.
+fn mask_full(
+    m: &impl cvcore::ToInputArray,
+    format: PixelFormat,
+    params: &DetectorParams,
+) -> Result<Mat> {
+    let mut acc = mask_raw(m, format, params)?;
+    for (op, side) in [
+        (imgproc::MORPH_OPEN, params.open_px),
+        (imgproc::MORPH_CLOSE, params.close_px),
+    ] {
+        if side > 1 {
+            let src = acc.try_clone()?;
+            imgproc::morphology_ex(
+                &src,
+                &mut acc,
+                op,
+                &kernel(side)?,
+                Point::new(-1, -1),
+                1,
+                cvcore::BORDER_CONSTANT,
+                imgproc::morphology_default_border_value()?,
+            )?;
+        }
+    }
+    Ok(acc)
+}
+
+/// The union of the colour bands, no morphology.
+fn mask_raw(
+    m: &impl cvcore::ToInputArray,
+    format: PixelFormat,
+    params: &DetectorParams,
+) -> Result<Mat> {
     let code = if format == PixelFormat::Rgb {
         imgproc::COLOR_RGB2HSV
     } else {
@@ -290,24 +443,6 @@ fn mask(m: &Mat, format: PixelFormat, params: &DetectorParams) -> Result<Mat> {
             cvcore::in_range(&hsv, &lo, &hi, &mut band)?;
             let prev = acc.try_clone()?;
             cvcore::bitwise_or(&prev, &band, &mut acc, &cvcore::no_array())?;
-        }
-    }
-    for (op, side) in [
-        (imgproc::MORPH_OPEN, params.open_px),
-        (imgproc::MORPH_CLOSE, params.close_px),
-    ] {
-        if side > 1 {
-            let src = acc.try_clone()?;
-            imgproc::morphology_ex(
-                &src,
-                &mut acc,
-                op,
-                &kernel(side)?,
-                Point::new(-1, -1),
-                1,
-                cvcore::BORDER_CONSTANT,
-                imgproc::morphology_default_border_value()?,
-            )?;
         }
     }
     Ok(acc)
@@ -623,8 +758,12 @@ fn run(
 ) -> Result<(Vec<Blob>, Option<Mat>)> {
     check_input(m, format)?;
     params.validate()?;
-    let mask = mask(m, format, params)?;
-    let contours = contours_of(&mask, Point::new(0, 0))?;
+    let mut contours = Vector::<Vector<Point>>::new();
+    for (off, part) in masks(m, format, params)? {
+        for c in contours_of(&part, off)? {
+            contours.push(c);
+        }
+    }
     let mut kept: Vec<(Shape, u32)> = Vec::new();
     let mut rejected: Vec<Vector<Point>> = Vec::new();
     let mut shapes = Vec::with_capacity(contours.len());

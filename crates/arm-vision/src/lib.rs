@@ -25,3 +25,15 @@ pub use camera::{CANDY_CENTRE_HEIGHT_M, Intrinsics, Ray, Triangulated};
 pub use detect::{Blob, DetectorParams, HsvRange};
 pub use error::{Error, Result};
 pub use image::{Image, ImageView, PixelFormat};
+
+/// Sets how many threads OpenCV may use inside one call (1 = the calling thread only, as
+/// for the benchmarks; 0 = OpenCV's default).
+///
+/// # Errors
+/// [`Error::OpenCv`] if OpenCV refuses.
+pub fn set_opencv_threads(n: u32) -> Result<()> {
+    let n = i32::try_from(n).unwrap_or(i32::MAX);
+    let n = if n == 0 { -1 } else { n };
+    opencv::core::set_num_threads(n)?;
+    Ok(())
+}

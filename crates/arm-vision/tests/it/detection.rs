@@ -313,3 +313,32 @@ fn renderer_rejects_bad_settings() {
         Err(Error::InvalidParameter { .. })
     ));
 }
+
+#[test]
+fn coarse_to_fine_equals_the_whole_frame() {
+    let full = DetectorParams {
+        coarse_to_fine: false,
+        ..DetectorParams::default()
+    };
+    let fast = DetectorParams::default();
+    assert!(fast.coarse_to_fine);
+    let mut images = Vec::new();
+    for seed in 0..6 {
+        let mut cfg = SceneConfig::new(500 + seed, typical_pose(500 + seed));
+        cfg.touching_red_pairs = 1;
+        cfg.margin_px = 0.0;
+        images.push(render_scene(&cfg).unwrap().image);
+    }
+    let dir = crate::common::shared_dir().join("photos/skittles");
+    for name in ["1.jpg", "4.jpg", "97.jpg"] {
+        images.push(arm_vision::image::load_image(dir.join(name)).unwrap());
+    }
+    for img in &images {
+        let v = img.view().unwrap();
+        assert_eq!(
+            colour_mask(&v, &fast).unwrap(),
+            colour_mask(&v, &full).unwrap()
+        );
+        assert_eq!(detect(&v, &fast).unwrap(), detect(&v, &full).unwrap());
+    }
+}
