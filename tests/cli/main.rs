@@ -1,5 +1,6 @@
 //! End-to-end tests of the `arm-cli` binary (one test binary, modules below).
 
+mod app;
 mod kinematics;
 
 use std::path::PathBuf;

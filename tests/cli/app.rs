@@ -1,0 +1,327 @@
+//! End-to-end tests of the app commands: model files, URDF, circle runs with recordings
+//! and plots, moves, probe, report.
+
+use std::path::{Path, PathBuf};
+
+use arm_core::{ArmModel, Joints, forward};
+
+use crate::{arm_cli, arm_cli_json, vectors};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("arm-cli-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+fn stdout_ok(args: &[&str]) -> String {
+    let out = arm_cli(args);
+    assert!(
+        out.status.success(),
+        "arm-cli {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn stderr_fail(args: &[&str]) -> String {
+    let out = arm_cli(args);
+    assert!(!out.status.success(), "arm-cli {args:?} should fail");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_example_model_file_is_the_built_in_arm() {
+    let m = arm::model_file::read_model(&repo().join("models/dtu.toml")).expect("dtu.toml reads");
+    assert_eq!(m, ArmModel::dtu());
+    let out = stdout_ok(&["model", "check", "models/dtu.toml"]);
+    assert!(out.contains("ok"));
+}
+
+#[test]
+fn model_show_round_trips_through_a_file() {
+    let d = tmp("model");
+    let text = stdout_ok(&["model", "show"]);
+    let p = d.join("shown.toml");
+    std::fs::write(&p, &text).unwrap();
+    assert_eq!(arm::model_file::read_model(&p).unwrap(), ArmModel::dtu());
+    // A file given to show comes back as it was read.
+    let again = stdout_ok(&["model", "show", "--file", p.to_str().unwrap()]);
+    assert_eq!(
+        arm::model_file::parse_model(&again, "t").unwrap(),
+        ArmModel::dtu()
+    );
+}
+
+#[test]
+fn a_bad_model_file_names_the_field_and_the_reason() {
+    let d = tmp("badmodel");
+    let good = std::fs::read_to_string(repo().join("models/dtu.toml")).unwrap();
+    let cases = [
+        ("a_mm = 93.0", "a_mm = 0.093", "joint[2].a_mm", "metres"),
+        ("min_rad = -2.2", "min_rad = 2.3", "joint[3].min", "swap"),
+        (
+            "mass_kg = 0.08",
+            "mass_kg = inf",
+            "link[2].mass_kg",
+            "finite",
+        ),
+        ("alpha_rad = 0.0", "alpha = 0.0", "alpha", "unknown field"),
+    ];
+    for (from, to, field, reason) in cases {
+        let p = d.join("bad.toml");
+        std::fs::write(&p, good.replacen(from, to, 1)).unwrap();
+        let err = stderr_fail(&["model", "check", p.to_str().unwrap()]);
+        assert!(
+            err.contains(field) && err.contains(reason),
+            "{from} -> {to}: {err}"
+        );
+        assert_eq!(err.trim_end().lines().count() <= 6, true, "{err}");
+    }
+    let err = stderr_fail(&["model", "check", d.join("missing.toml").to_str().unwrap()]);
+    assert!(err.contains("cannot read model file"), "{err}");
+}
+
+#[test]
+fn urdf_has_every_joint_and_frame() {
+    let d = tmp("urdf");
+    let p = d.join("arm.urdf");
+    stdout_ok(&["urdf", "--out", p.to_str().unwrap()]);
+    let robot = urdf_rs::read_file(&p).expect("URDF parses");
+    let joints: Vec<_> = robot.joints.iter().map(|j| j.name.as_str()).collect();
+    for name in ["joint1", "joint2", "joint3", "joint4"] {
+        assert!(joints.contains(&name), "{name}");
+    }
+    let links: Vec<_> = robot.links.iter().map(|l| l.name.as_str()).collect();
+    for name in ["base_link", "stylus_tip", "camera", "camera_optical"] {
+        assert!(links.contains(&name), "{name}");
+    }
+    let mass: f64 = robot.links.iter().map(|l| l.inertial.mass.value).sum();
+    // 60 + 80 + 80 + 40 g (spec/ARM.md).
+    assert!((mass - 0.26).abs() < 1e-12);
+}
+
+/// Every message of an MCAP file: (topic, log time, publish time, data).
+fn mcap_messages(path: &Path) -> Vec<(String, u64, u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).expect("recording readable");
+    mcap::MessageStream::new(&bytes)
+        .expect("MCAP")
+        .map(|m| {
+            let m = m.expect("message");
+            (
+                m.channel.topic.clone(),
+                m.log_time,
+                m.publish_time,
+                m.data.into_owned(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn circle_runs_on_the_simulated_arm_and_records() {
+    let d = tmp("circle");
+    let rec = d.join("c.mcap");
+    let out = stdout_ok(&["circle", "--fast", "--record", rec.to_str().unwrap()]);
+    assert!(
+        out.contains("Run on the simulated arm: 801/801 cycles"),
+        "{out}"
+    );
+    let msgs = mcap_messages(&rec);
+    let tips: Vec<arm::record::msgs::PoseStamped> = msgs
+        .iter()
+        .filter(|(t, ..)| t == "/tip_pose")
+        .map(|(_, _, _, d)| cdr::deserialize(d).expect("PoseStamped"))
+        .collect();
+    assert_eq!(tips.len(), 801);
+    // The measured tip follows the problem-3 circle (the servos lag a few mm).
+    let targets = vectors("seed-problems.json")["problem3_tip_targets_mm"].clone();
+    let centre = [150.0, 0.0, 120.0];
+    let r0 = {
+        let t = &targets[0];
+        ((t[1].as_f64().unwrap() - centre[1]).powi(2)
+            + (t[2].as_f64().unwrap() - centre[2]).powi(2))
+        .sqrt()
+    };
+    for p in &tips {
+        let (x, y, z) = (
+            p.pose.position.x * 1e3,
+            p.pose.position.y * 1e3,
+            p.pose.position.z * 1e3,
+        );
+        let r = ((y - centre[1]).powi(2) + (z - centre[2]).powi(2)).sqrt();
+        assert!(
+            (x - centre[0]).abs() < 8.0 && (r - r0).abs() < 8.0,
+            "tip at {x} {y} {z}"
+        );
+    }
+    for (_, log, publish, _) in &msgs {
+        assert_eq!(log, publish);
+    }
+    // The measured joint states match their own /tf: tip from FK equals /tip_pose.
+    let states: Vec<arm::record::msgs::JointState> = msgs
+        .iter()
+        .filter(|(t, ..)| t == "/joint_states")
+        .map(|(_, _, _, d)| cdr::deserialize(d).expect("JointState"))
+        .collect();
+    let m = ArmModel::dtu();
+    for (s, p) in states.iter().zip(&tips).step_by(80) {
+        let q = Joints::from_column_slice(&s.position);
+        let tip = forward(&m, &q).stylus(&m).translation.vector;
+        assert!((tip.x - p.pose.position.x).abs() < 1e-12);
+        assert_eq!(s.header.stamp, p.header.stamp);
+    }
+}
+
+#[test]
+fn circle_plots_are_written() {
+    let d = tmp("plots");
+    let out = stdout_ok(&["circle", "--no-run", "--plots", d.to_str().unwrap()]);
+    assert!(out.contains("wrote 12 figures"), "{out}");
+    for name in [
+        "tip_path",
+        "tip_deviation",
+        "joints",
+        "condition",
+        "static_torques",
+        "dynamic_torques",
+    ] {
+        let png = std::fs::read(d.join(format!("{name}.png"))).unwrap();
+        assert_eq!(&png[..4], b"\x89PNG", "{name}");
+        let svg = std::fs::read_to_string(d.join(format!("{name}.svg"))).unwrap();
+        assert!(
+            svg.contains("<svg")
+                && (svg.contains(", s") || svg.contains("deg") || svg.contains("mm")),
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn move_and_home_reach_their_targets() {
+    let out = stdout_ok(&["move", "150", "0", "120", "--fast"]);
+    let tip: Vec<f64> = out
+        .split("tip = (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .expect("tip printed")
+        .split(',')
+        .map(|v| v.trim().parse().unwrap())
+        .collect();
+    assert!(
+        (tip[0] - 150.0).abs() < 5.0 && tip[1].abs() < 5.0 && (tip[2] - 120.0).abs() < 5.0,
+        "{out}"
+    );
+    let out = stdout_ok(&["home", "--fast", "--from", "0.3", "1.2", "-0.8", "-0.4"]);
+    assert!(out.contains("moved on the simulated arm"), "{out}");
+}
+
+#[test]
+fn moves_out_of_reach_or_limits_are_refused_before_moving() {
+    let err = stderr_fail(&["move", "500", "0", "100", "--fast"]);
+    assert!(
+        err.contains("out of reach") && err.contains("nothing moved"),
+        "{err}"
+    );
+    let err = stderr_fail(&["move", "150", "0", "120", "--fast", "--pitch", "nan"]);
+    assert!(err.contains("finite"), "{err}");
+    let err = stderr_fail(&[
+        "move",
+        "150",
+        "0",
+        "120",
+        "--port",
+        "/dev/arm-cli-no-such-port",
+    ]);
+    assert!(err.contains("cannot open the arm"), "{err}");
+}
+
+#[test]
+fn probe_touches_every_red_candy() {
+    let d = tmp("probe");
+    let rec = d.join("p.mcap");
+    let r = arm_cli_json(&[
+        "probe",
+        "--fast",
+        "--json",
+        "--seed",
+        "5",
+        "--candies",
+        "14",
+        "--record",
+        rec.to_str().unwrap(),
+    ]);
+    let reds = r["reds"].as_u64().unwrap();
+    assert!(reds >= 1);
+    let hits = r["touches"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["hit"] == true)
+        .count();
+    assert_eq!(hits as u64, reds, "{r:#}");
+    assert_eq!(r["wrong"], 0);
+    assert!(r["missed"].as_array().unwrap().is_empty());
+    // A Smartie is 11 mm across: every touch lands well inside one.
+    assert!(r["max_error_mm"].as_f64().unwrap() < 3.0, "{r:#}");
+    let views = r["views"].as_u64().unwrap() as usize;
+    let msgs = mcap_messages(&rec);
+    let images = msgs
+        .iter()
+        .filter(|(t, ..)| t == "/camera/image/compressed")
+        .count();
+    let notes = msgs
+        .iter()
+        .filter(|(t, ..)| t == "/camera/annotations")
+        .count();
+    assert_eq!(images, views);
+    assert_eq!(notes, views);
+    let img: arm::record::msgs::CompressedImage = cdr::deserialize(
+        &msgs
+            .iter()
+            .find(|(t, ..)| t == "/camera/image/compressed")
+            .unwrap()
+            .3,
+    )
+    .unwrap();
+    assert_eq!(img.format, "jpeg");
+    assert_eq!(&img.data[..2], &[0xFF, 0xD8]);
+}
+
+#[test]
+fn probe_refuses_bad_counts() {
+    let err = stderr_fail(&["probe", "--fast", "--candies", "0"]);
+    assert!(err.contains("--candies"), "{err}");
+}
+
+#[test]
+fn report_answers_every_problem() {
+    let d = tmp("report");
+    stdout_ok(&["report", "--out", d.to_str().unwrap(), "--seed", "3"]);
+    let text = std::fs::read_to_string(d.join("report.md")).unwrap();
+    for p in 1..=10 {
+        assert!(text.contains(&format!("## Problem {p}:")), "problem {p}");
+    }
+    assert!(text.contains("## Problem 11b"));
+    // Table 1, row 0, as the seed report has it (4 decimals).
+    let row0 = &vectors("seed-problems.json")["problem3_table1_seed_4dp"][0];
+    let cells: Vec<String> = (0..4)
+        .map(|i| format!("{:.4}", row0[i].as_f64().unwrap()))
+        .collect();
+    assert!(
+        text.contains(&format!("| 0 | 0.0000 | {} |", cells.join(" | "))),
+        "row 0"
+    );
+    for f in [
+        "tip_path.png",
+        "condition.png",
+        "probe_map.png",
+        "probe_view_1.png",
+    ] {
+        assert!(d.join("figures").join(f).exists(), "{f}");
+    }
+}
