@@ -35,6 +35,8 @@ enum Command {
     Probe(arm::cmd::probe::ProbeArgs),
     /// Write the assignment's answers (problems 1-10, 11b) as Markdown with figures.
     Report(arm::cmd::report::ReportArgs),
+    /// Find the red candies in a photo (and, with --q, where they lie on the table).
+    Detect(arm::cmd::detect::DetectArgs),
     /// Find the servos on a bus (port or simulated), over baud rates and both protocols.
     Scan(arm::cmd::hw::ScanArgs),
     /// The simulated servo bus (`sim serve`: on a pseudo-terminal for any Dynamixel client).
@@ -59,6 +61,7 @@ fn main() -> ExitCode {
         Command::Home(a) => arm::cmd::motion::run_home(&a),
         Command::Probe(a) => arm::cmd::probe::run(&a),
         Command::Report(a) => arm::cmd::report::run(&a),
+        Command::Detect(a) => arm::cmd::detect::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

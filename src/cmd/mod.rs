@@ -1,6 +1,7 @@
 //! One module per `arm-cli` subcommand group: argument structs (clap) and `run` functions.
 
 pub mod circle;
+pub mod detect;
 pub mod kin;
 pub mod model;
 pub mod urdf;
