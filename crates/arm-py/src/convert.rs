@@ -87,6 +87,34 @@ fn convert_slow<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Bound<'py,
         .map_err(|_| bad_arg(name, "could not convert to a float64 array"))
 }
 
+/// The fast path for one row of `W` numbers: a C-contiguous float64 array of shape `(W,)`
+/// or a list/tuple of `W` floats. `None` when `obj` is anything else (use [`rows`]); an
+/// `Err` for NaN or infinity.
+#[inline]
+pub fn single_row<const W: usize>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+) -> Option<PyResult<[f64; W]>> {
+    let mut out = [0.0; W];
+    if let Ok(a) = obj.cast::<numpy::PyArray1<f64>>() {
+        if a.len() != W || !a.is_c_contiguous() {
+            return None;
+        }
+        // SAFETY: we hold the GIL and copy the W values at once; armcore never holds a
+        // mutable borrow of a caller's array, so nothing in this process writes it through
+        // Rust meanwhile (the same guarantee any C extension has).
+        let s = unsafe { a.as_slice() }.ok()?;
+        out.copy_from_slice(s);
+    } else if obj.is_instance_of::<pyo3::types::PyList>()
+        || obj.is_instance_of::<pyo3::types::PyTuple>()
+    {
+        out = obj.extract::<[f64; W]>().ok()?;
+    } else {
+        return None;
+    }
+    Some(check_finite(name, &out, W, false).map(|()| out))
+}
+
 /// Refuse NaN and infinity, naming the argument and the first bad row.
 pub fn check_finite(name: &str, data: &[f64], row_len: usize, batched: bool) -> PyResult<()> {
     if let Some(i) = data.iter().position(|v| !v.is_finite()) {
@@ -297,9 +325,20 @@ pub fn map_rows<E: Send>(
     f: impl Fn(usize, &mut [f64]) -> Result<(), E> + Sync,
 ) -> Result<Vec<f64>, (usize, E)> {
     let mut out = vec![0.0; n * width];
+    map_rows_into(&mut out, width, f)?;
+    Ok(out)
+}
+
+/// [`map_rows`] into a caller's buffer of `n * width` values.
+pub fn map_rows_into<E: Send>(
+    out: &mut [f64],
+    width: usize,
+    f: impl Fn(usize, &mut [f64]) -> Result<(), E> + Sync,
+) -> Result<(), (usize, E)> {
     if width == 0 {
-        return Ok(out);
+        return Ok(());
     }
+    let n = out.len() / width;
     let threads = if n >= PARALLEL_MIN_ROWS {
         std::thread::available_parallelism().map_or(1, |t| t.get().min(16))
     } else {
@@ -312,8 +351,7 @@ pub fn map_rows<E: Send>(
         Ok(())
     };
     if threads <= 1 {
-        run(0, &mut out)?;
-        return Ok(out);
+        return run(0, out);
     }
     let per = n.div_ceil(threads);
     let results: Vec<Result<(), (usize, E)>> = std::thread::scope(|s| {
@@ -336,7 +374,7 @@ pub fn map_rows<E: Send>(
     for r in results {
         r?;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// A new numpy array of `shape` holding `data` (C order); `data.len()` must match.
@@ -357,12 +395,33 @@ pub fn small_array<'py>(
     shape: &[usize],
     data: &[f64],
 ) -> PyResult<Bound<'py, PyAny>> {
-    let arr = unsafe { PyArrayDyn::<f64>::new(py, IxDyn(shape), false) };
-    // SAFETY: the array was just created, is C-contiguous, and nobody else can see it yet.
-    unsafe { arr.as_slice_mut() }
-        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("internal: {e}")))?
-        .copy_from_slice(data);
-    Ok(arr.into_any())
+    fn fill<'py, D: numpy::ndarray::Dimension>(
+        arr: Bound<'py, numpy::PyArray<f64, D>>,
+        data: &[f64],
+    ) -> PyResult<Bound<'py, PyAny>> {
+        // SAFETY: the array was just created, is C-contiguous, and nobody else can see it yet.
+        unsafe { arr.as_slice_mut() }
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("internal: {e}")))?
+            .copy_from_slice(data);
+        Ok(arr.into_any())
+    }
+    // Fixed-rank dimensions avoid a heap allocation per call on the single-call path.
+    // SAFETY (each `new`): uninitialised arrays, filled completely by `fill` before use.
+    match *shape {
+        [a] => fill(unsafe { numpy::PyArray1::<f64>::new(py, [a], false) }, data),
+        [a, b] => fill(
+            unsafe { numpy::PyArray2::<f64>::new(py, [a, b], false) },
+            data,
+        ),
+        [a, b, c] => fill(
+            unsafe { numpy::PyArray3::<f64>::new(py, [a, b, c], false) },
+            data,
+        ),
+        _ => fill(
+            unsafe { PyArrayDyn::<f64>::new(py, IxDyn(shape), false) },
+            data,
+        ),
+    }
 }
 
 /// Output shape: `inner` for a single input, `(n, *inner)` for a batch.

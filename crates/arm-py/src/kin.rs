@@ -7,14 +7,14 @@ use arm_core::ik::{self, Base, Branch, Elbow, IkSolution, TipTarget};
 use arm_core::jacobian as jac;
 use arm_core::{ArmModel, Circle, Jacobian, Joints, TaskJacobian, forward};
 use nalgebra::{Vector3, Vector6};
-use numpy::IntoPyArray;
 use numpy::ndarray::Array1;
+use numpy::{IntoPyArray, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyList;
 
 use crate::convert::{
-    PerRowView, Rows, View, map_rows, matrices, new_array, out_shape, per_row, rows, rows_for,
-    small_array,
+    PerRowView, Rows, View, map_rows, map_rows_into, matrices, new_array, out_shape, per_row, rows,
+    rows_for, small_array,
 };
 use crate::errors::{bad_arg, to_py};
 use crate::model::{PyArmModel, model_or_dtu, pose_into};
@@ -36,10 +36,22 @@ fn per_q<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     inner: &[usize],
+    out: Option<&Bound<'py, PyAny>>,
     f: impl Fn(&Joints, &mut [f64]) + Sync,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let r = rows::<4>(q, "q")?;
+    if let Some(o) = out {
+        return per_q_into(py, q, inner, o, f);
+    }
     let width: usize = inner.iter().product();
+    if let Some(one) = crate::convert::single_row::<4>(q, "q") {
+        let mut buf = [0.0f64; 96];
+        f(&Joints::from(one?), &mut buf[..width]);
+        if inner.is_empty() {
+            return Ok(pyo3::types::PyFloat::new(py, buf[0]).into_any());
+        }
+        return small_array(py, inner, &buf[..width]);
+    }
+    let r = rows::<4>(q, "q")?;
     if !r.batched {
         let mut buf = [0.0f64; 96];
         f(&q_of(&r.arg.data, 0), &mut buf[..width]);
@@ -59,6 +71,49 @@ fn per_q<'py>(
     new_array(py, &out_shape(r.n, true, inner), out)
 }
 
+/// [`per_q`] writing into a caller's array `out` (C-contiguous float64 of exactly the
+/// output shape), which is returned. Reusing `out` saves the allocation and page faults of
+/// a fresh result on long batches.
+fn per_q_into<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    inner: &[usize],
+    out: &Bound<'py, PyAny>,
+    f: impl Fn(&Joints, &mut [f64]) + Sync,
+) -> PyResult<Bound<'py, PyAny>> {
+    let r = rows::<4>(q, "q")?;
+    let want = out_shape(r.n, r.batched, inner);
+    let arr = out
+        .cast::<numpy::PyArrayDyn<f64>>()
+        .map_err(|_| bad_arg("out", "expected a float64 numpy array"))?;
+    let mut rw = arr
+        .try_readwrite()
+        .map_err(|_| bad_arg("out", "is not writeable, or is in use"))?;
+    if rw.shape() != want.as_slice() || !rw.is_c_contiguous() {
+        return Err(bad_arg(
+            "out",
+            format!(
+                "expected a C-contiguous array of shape {want:?}, got shape {:?}",
+                rw.shape()
+            ),
+        ));
+    }
+    let dst = rw
+        .as_slice_mut()
+        .map_err(|_| bad_arg("out", "expected a C-contiguous array"))?;
+    let width: usize = inner.iter().product();
+    let data: &[f64] = &r.arg.data;
+    py.detach(|| {
+        map_rows_into(dst, width, |i, o| {
+            f(&q_of(data, i), o);
+            Ok::<(), ()>(())
+        })
+    })
+    .ok();
+    drop(rw);
+    Ok(out.clone())
+}
+
 #[inline]
 fn mat_into<const R: usize>(m: &nalgebra::SMatrix<f64, R, 4>, out: &mut [f64]) {
     for r in 0..R {
@@ -70,14 +125,15 @@ fn mat_into<const R: usize>(m: &nalgebra::SMatrix<f64, R, 4>, out: &mut [f64]) {
 
 /// All frames T00..T04 of `q` (rad): shape (5, 4, 4) or (N, 5, 4, 4), metres.
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn frames<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[5, 4, 4], |q, o| {
+    per_q(py, q, &[5, 4, 4], out, |q, o| {
         let k = forward(&m, q);
         for (i, f) in k.frames.iter().enumerate() {
             pose_into(f, &mut o[i * 16..i * 16 + 16]);
@@ -87,28 +143,30 @@ pub fn frames<'py>(
 
 /// Stylus pose T40 (problem 1): (4, 4) or (N, 4, 4) homogeneous transform, metres.
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn stylus_pose<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[4, 4], |q, o| {
+    per_q(py, q, &[4, 4], out, |q, o| {
         pose_into(&forward(&m, q).stylus(&m), o)
     })
 }
 
 /// Camera pose T50 (problem 1): (4, 4) or (N, 4, 4), metres.
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn camera_pose<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[4, 4], |q, o| {
+    per_q(py, q, &[4, 4], out, |q, o| {
         pose_into(&forward(&m, q).camera(&m), o)
     })
 }
@@ -116,28 +174,30 @@ pub fn camera_pose<'py>(
 /// Camera optical frame (OpenCV: z along the optical axis, x right, y down the image) in
 /// the base frame: (4, 4) or (N, 4, 4), metres.
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn camera_optical_pose<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[4, 4], |q, o| {
+    per_q(py, q, &[4, 4], out, |q, o| {
         pose_into(&forward(&m, q).camera_optical(&m), o)
     })
 }
 
 /// Stylus tip position in the base frame: (3,) or (N, 3), metres.
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn tip_position<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[3], |q, o| {
+    per_q(py, q, &[3], out, |q, o| {
         let t = forward(&m, q).stylus(&m).translation.vector;
         o.copy_from_slice(t.as_slice());
     })
@@ -145,41 +205,44 @@ pub fn tip_position<'py>(
 
 /// Stylus pitch (angle of x4 above the horizontal): float or (N,), rad.
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn pitch<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[], |q, o| o[0] = forward(&m, q).pitch())
+    per_q(py, q, &[], out, |q, o| o[0] = forward(&m, q).pitch())
 }
 
 /// Geometric Jacobian of the stylus tip (problem 4), base frame: (6, 4) or (N, 6, 4); rows
 /// vx, vy, vz (m/s per rad/s) then wx, wy, wz.
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn jacobian_stylus<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[6, 4], |q, o| {
+    per_q(py, q, &[6, 4], out, |q, o| {
         mat_into(&jac::jacobian_stylus(&m, &forward(&m, q)), o)
     })
 }
 
 /// Geometric Jacobian of the camera origin (frame 5): (6, 4) or (N, 6, 4).
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn jacobian_camera<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[6, 4], |q, o| {
+    per_q(py, q, &[6, 4], out, |q, o| {
         mat_into(&jac::jacobian_camera(&m, &forward(&m, q)), o)
     })
 }
@@ -187,12 +250,13 @@ pub fn jacobian_camera<'py>(
 /// Geometric Jacobian of a point fixed to the last link, `point` (3,) in frame 4, m:
 /// (6, 4) or (N, 6, 4).
 #[pyfunction]
-#[pyo3(signature = (q, point, *, model=None))]
+#[pyo3(signature = (q, point, *, model=None, out=None))]
 pub fn jacobian_point<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     point: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
     let p = rows::<3>(point, "point")?;
@@ -203,7 +267,7 @@ pub fn jacobian_point<'py>(
         ));
     }
     let pv = Vector3::from(p.row::<3>(0));
-    per_q(py, q, &[6, 4], |q, o| {
+    per_q(py, q, &[6, 4], out, |q, o| {
         mat_into(&jac::jacobian_point(&forward(&m, q), &pv), o)
     })
 }
@@ -211,14 +275,15 @@ pub fn jacobian_point<'py>(
 /// Task Jacobian (tip velocity rows vx, vy, vz in m/s per rad/s, then the pitch rate):
 /// (4, 4) or (N, 4, 4).
 #[pyfunction]
-#[pyo3(signature = (q, *, model=None))]
+#[pyo3(signature = (q, *, model=None, out=None))]
 pub fn task_jacobian<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    per_q(py, q, &[4, 4], |q, o| {
+    per_q(py, q, &[4, 4], out, |q, o| {
         mat_into(&jac::task_jacobian(&m, &forward(&m, q)), o)
     })
 }
@@ -376,12 +441,13 @@ pub fn static_torques<'py>(
 /// Static torques (N m) balancing a force `force` (N, base frame, default a 1 N weight
 /// (0, 0, -1)) at the stylus tip: (4,) or (N, 4).
 #[pyfunction]
-#[pyo3(signature = (q, force=None, *, model=None))]
+#[pyo3(signature = (q, force=None, *, model=None, out=None))]
 pub fn static_torques_tip_force<'py>(
     py: Python<'py>,
     q: &Bound<'py, PyAny>,
     force: Option<&Bound<'py, PyAny>>,
     model: Model<'_, 'py>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
     let f = match force {
@@ -394,7 +460,7 @@ pub fn static_torques_tip_force<'py>(
         }
         None => Vector3::new(0.0, 0.0, -1.0),
     };
-    per_q(py, q, &[4], |q, o| {
+    per_q(py, q, &[4], out, |q, o| {
         let t = jac::static_torques_tip_force(&m, &forward(&m, q), &f);
         o.copy_from_slice(t.as_slice());
     })

@@ -284,3 +284,24 @@ def test_model_fields_and_custom_model():
         ac.ArmModel(limits=[[1, 0]] * 4)
     with pytest.raises(ValueError, match=r"^tool: "):
         ac.ArmModel(tool=np.ones((4, 4)))
+
+
+def test_out_argument_is_filled_and_returned(rng):
+    q = random_q(rng, 10000)
+    out = np.full((10000, 4, 4), np.nan)
+    res = ac.stylus_pose(q, out=out)
+    assert res is out
+    np.testing.assert_array_equal(out, ac.stylus_pose(q))
+    one = np.empty((6, 4))
+    assert ac.jacobian_stylus(q[3], out=one) is one
+    np.testing.assert_array_equal(one, ac.jacobian_stylus(q[3]))
+    with pytest.raises(ValueError, match=r"^out: "):
+        ac.stylus_pose(q, out=np.empty((10000, 4, 3)))
+    with pytest.raises(ValueError, match=r"^out: "):
+        ac.stylus_pose(q[:2], out=np.empty((2, 4, 4), dtype=np.float32))
+    ro = np.empty((2, 4, 4))
+    ro.flags.writeable = False
+    with pytest.raises(ValueError, match=r"^out: "):
+        ac.stylus_pose(q[:2], out=ro)
+    with pytest.raises(ValueError, match=r"^out: "):
+        ac.stylus_pose(q[:2], out=np.empty((4, 4, 2)).transpose(2, 0, 1))
