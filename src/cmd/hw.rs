@@ -203,7 +203,7 @@ pub fn scan(args: &ScanArgs) -> Result<()> {
         ScanProtocols::V2 => &[Protocol::V2],
         ScanProtocols::Both => &[Protocol::V1, Protocol::V2],
     };
-    let mut transport: Box<dyn Transport> = match (&args.port, args.sim) {
+    let transport: Box<dyn Transport> = match (&args.port, args.sim) {
         (Some(path), _) => {
             let first = args.baud.first().copied().unwrap_or(1_000_000);
             let t = SerialTransport::open(path, first)?;
@@ -217,27 +217,17 @@ pub fn scan(args: &ScanArgs) -> Result<()> {
             "say where to scan: --port DEV (e.g. /dev/ttyUSB0), or --sim 1 / --sim 2 for the simulated arm"
         ),
     };
-    let mut total = 0;
-    for &baud in &args.baud {
-        transport
-            .set_baud(baud)
-            .with_context(|| format!("setting {baud} baud"))?;
-        for &p in protocols {
-            let mut bus = Bus::new(transport, p);
-            let found = bus.scan(0..=args.max_id)?;
-            for f in &found {
-                let model = f
-                    .model
-                    .map_or_else(|| "unknown model".to_owned(), |m| m.name().to_owned());
-                println!(
-                    "{}  {:>7} bps  ID {:>3}  {model} (model number {})",
-                    f.protocol, f.baud, f.id, f.model_number
-                );
-            }
-            total += found.len();
-            transport = bus.into_transport();
-        }
+    let (found, _) = arm_hw::bus::scan_all(transport, &args.baud, protocols, 0..=args.max_id)?;
+    for f in &found {
+        let model = f
+            .model
+            .map_or_else(|| "unknown model".to_owned(), |m| m.name().to_owned());
+        println!(
+            "{}  {:>7} bps  ID {:>3}  {model} (model number {})",
+            f.protocol, f.baud, f.id, f.model_number
+        );
     }
+    let total = found.len();
     if total == 0 {
         eprintln!(
             "no servo answered; check power (12 V), the cable, the baud rate (--baud 57600,1000000) and the protocol"

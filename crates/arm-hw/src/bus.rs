@@ -923,3 +923,27 @@ impl<T: Transport> Bus<T> {
         }
     }
 }
+
+/// Scan `ids` at each of `bauds` with each of `protocols` over one transport; returns
+/// every servo found and the transport.
+///
+/// # Errors
+/// Transport errors (a baud rate the adapter cannot do, a lost port).
+pub fn scan_all<T: Transport>(
+    mut transport: T,
+    bauds: &[u32],
+    protocols: &[Protocol],
+    ids: core::ops::RangeInclusive<u8>,
+) -> Result<(Vec<Found>, T), Error> {
+    let mut found = Vec::new();
+    for &baud in bauds {
+        transport.set_baud(baud)?;
+        for &p in protocols {
+            let mut bus = Bus::new(transport, p);
+            let r = bus.scan(ids.clone());
+            transport = bus.into_transport();
+            found.extend(r?);
+        }
+    }
+    Ok((found, transport))
+}

@@ -920,7 +920,14 @@ impl Transport for SimTransport {
         let mut out = std::mem::take(&mut self.out);
         self.bus.receive(bytes, t_end, self.baud, &mut out);
         for &(t, b) in &out {
-            self.rx.push_back((t + self.latency_s, b));
+            let t = t + self.latency_s;
+            // Keep arrival order: a late reply may land after bytes queued later.
+            if self.rx.back().is_none_or(|&(last, _)| last <= t) {
+                self.rx.push_back((t, b));
+            } else {
+                let k = self.rx.partition_point(|&(x, _)| x <= t);
+                self.rx.insert(k, (t, b));
+            }
         }
         self.out = out;
         Ok(())

@@ -210,3 +210,73 @@ fn typed_errors_for_bad_replies() {
         Err(Error::Encode(_))
     ));
 }
+
+#[test]
+fn scan_over_baud_rates_and_protocols() {
+    use arm_hw::sim::{ServoBus, SimServo};
+    // One AX-12A at its factory 57600 bps (Baud Rate 34), one XL430 at 1 Mbps.
+    let mut sim = ServoBus::new(Protocol::V1);
+    let mut ax = SimServo::new(Model::Ax12a, 7);
+    ax.set(&arm_hw::tables::ax12a::BAUD_RATE, 34);
+    sim.add(ax);
+    let t = SimTransport::new(sim, 1_000_000);
+    let (found, _) = arm_hw::bus::scan_all(
+        t,
+        &[1_000_000, 57_600],
+        &[Protocol::V1, Protocol::V2],
+        0..=20,
+    )
+    .unwrap();
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(
+        (
+            found[0].id,
+            found[0].baud,
+            found[0].protocol,
+            found[0].model
+        ),
+        (7, 57_600, Protocol::V1, Some(Model::Ax12a))
+    );
+}
+
+#[test]
+fn late_and_missing_replies_never_hang() {
+    let mut t = SimTransport::course_arm(Protocol::V1);
+    t.sim().set_faults(Faults {
+        late_reply: 0.05,
+        missing_reply: 0.05,
+        late_by_s: 0.004,
+        seed: 11,
+        ..Faults::default()
+    });
+    let mut bus = Bus::new(t, Protocol::V1);
+    let t0 = bus.transport().now();
+    let mut failures = 0;
+    for k in 0..2000 {
+        let id = (k % 4) as u8 + 1;
+        match bus.read_reg(id, &arm_hw::tables::ax12a::PRESENT_POSITION) {
+            Ok(v) => assert!((500..=524).contains(&v), "{v}"),
+            Err(e) => {
+                assert!(e.is_transient(), "{e}");
+                failures += 1;
+            }
+        }
+    }
+    // Each attempt waits at most about 1.5 ms: bounded time, and retries cover most losses.
+    let elapsed = bus.transport().now() - t0;
+    assert!(elapsed < Duration::from_secs(8), "{elapsed:?}");
+    assert!(failures <= 4, "{failures} failures, {:?}", bus.stats());
+    assert!(bus.stats().recovered > 100);
+    // Late replies from a previous attempt show up as replies from the wrong servo.
+    assert!(bus.stats().wrong_id > 0 || bus.stats().corrupt > 0 || bus.stats().timeouts > 0);
+}
+
+#[test]
+fn ftdi_latency_lookup_is_harmless_elsewhere() {
+    assert_eq!(arm_hw::transport::ftdi_latency_timer_ms("/dev/null"), None);
+    let w = arm_hw::transport::ftdi_warning("/dev/ttyUSB0", 16);
+    assert!(
+        w.contains("16 ms") && w.contains("latency_timer") && w.contains("echo 1"),
+        "{w}"
+    );
+}
