@@ -2,6 +2,7 @@
 `rosbags` packages: every message decodes, stamps agree, the tree and the tip pose agree
 with arm-core, and a recording whose writer was killed can still be read."""
 
+import json
 import signal
 import subprocess
 import time
@@ -232,3 +233,27 @@ def test_ctrl_c_stops_safely_and_closes_the_recording(tmp_path):
         by_topic = {topics[k]: v for k, v in n.items()}
         assert 50 < by_topic["/joint_states"] < 801
         assert sum(1 for _ in reader.iter_decoded_messages()) == summary.statistics.message_count
+
+
+def test_probe_recording_has_images_and_annotations(tmp_path):
+    path = tmp_path / "probe.mcap"
+    out = run("probe", "--fast", "--json", "--seed", "4", "--candies", "10", "--record", str(path))
+    report = json.loads(out)
+    msgs = decoded(path)
+    images = [m for t, _, _, m in msgs if t == "/camera/image/compressed"]
+    notes = [(mm.log_time, m) for t, _, mm, m in msgs if t == "/camera/annotations"]
+    assert len(images) == len(notes) == report["views"]
+    for img in images:
+        assert img.format == "jpeg" and bytes(img.data[:2]) == b"\xff\xd8"
+        assert img.header.frame_id == "camera_optical"
+    # One circle per detection kept, inside the 1280 x 960 image, stamped like its image.
+    assert sum(len(n.circles) for _, n in notes) == sum(report["detections_per_view"])
+    for stamp, n in notes:
+        for c in n.circles:
+            assert 0 <= c.position.x < 1280 and 0 <= c.position.y < 960
+            assert c.timestamp.sec * 1_000_000_000 + c.timestamp.nanosec == stamp
+    with AnyReader([path]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types["/camera/annotations"] == "foxglove_msgs/msg/ImageAnnotations"
+        count = sum(1 for conn, t, raw in reader.messages() if reader.deserialize(raw, conn.msgtype))
+    assert count == len(msgs)
