@@ -170,3 +170,42 @@ def test_protocol2_xl430_arm(v2_server):
         # 4.1.0's txPacket drops addStuffing's result.
         assert "without byte stuffing" in err, err
     v2_server.stop = lambda: ""
+
+
+def test_arm_cli_scan_through_the_pty(v1_server):
+    """`arm-cli scan --port` (this project's own serial transport) finds the served arm."""
+    out = subprocess.run(
+        [arm_cli(), "scan", "--port", v1_server.path, "--protocol", "both", "--max-id", "8"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    lines = [line for line in out.stdout.splitlines() if "AX-12A" in line]
+    assert [int(line.split("ID")[1].split()[0]) for line in lines] == list(IDS), out.stdout
+    assert all("Protocol 1.0" in line for line in lines)
+
+
+def test_arm_cli_calibrate_recovers_a_mis_mounted_arm(tmp_path):
+    out_file = tmp_path / "cal.toml"
+    out = subprocess.run(
+        [arm_cli(), "calibrate", "joints", "--sim", "--mis-mounted", "--out", str(out_file)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    import tomllib
+
+    cal = tomllib.loads(out_file.read_text())
+    # The simulator's mis-mount: centres 512 + (31, -17, 44, -9), joints 2 and 3 reversed.
+    assert [j["centre_ticks"] for j in cal["joints"]] == [543.0, 495.0, 556.0, 503.0]
+    assert [j["direction"] for j in cal["joints"]] == [1, -1, -1, 1]
+    # Without hands on a real arm nothing moves: the procedure refuses with a clear error.
+    out = subprocess.run(
+        [arm_cli(), "calibrate", "joints", "--out", str(out_file)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode != 0 and "--port" in out.stderr
