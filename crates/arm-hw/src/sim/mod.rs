@@ -156,6 +156,7 @@ pub struct ServoBus {
     scheduled: Vec<(f64, u8, Alarm)>,
     scratch: Vec<u8>,
     reply: Vec<u8>,
+    rx_baud: u32,
 }
 
 impl std::fmt::Debug for ServoBus {
@@ -196,6 +197,7 @@ impl ServoBus {
             scheduled: Vec::new(),
             scratch: Vec::with_capacity(256),
             reply: Vec::with_capacity(256),
+            rx_baud: 1_000_000,
         }
     }
 
@@ -418,6 +420,7 @@ impl ServoBus {
             self.decoder.clear();
         }
         self.last_rx = t_end;
+        self.rx_baud = baud;
         // Servos at another baud rate hear noise.
         if !self.servos.iter().any(|s| baud_matches(s.baud(), baud)) {
             self.stats.baud_mismatch_bytes += bytes.len() as u64;
@@ -459,10 +462,16 @@ impl ServoBus {
         self.scratch = incoming;
     }
 
+    /// Whether servo `k` hears the host now (awake, same baud rate).
+    fn hears(&self, k: usize, now: f64) -> bool {
+        let s = &self.servos[k];
+        !s.is_deaf(now) && baud_matches(s.baud(), self.rx_baud)
+    }
+
     fn servo_index(&self, id: u8, now: f64) -> Option<usize> {
         self.servos
             .iter()
-            .position(|s| s.id() == id && !s.is_deaf(now))
+            .position(|s| s.id() == id && !s.is_deaf(now) && baud_matches(s.baud(), self.rx_baud))
     }
 
     /// Queue a status packet from servo `k` starting no earlier than `*t`; advances `*t` to
@@ -593,7 +602,7 @@ impl ServoBus {
                         return;
                     }
                     let mut ks: Vec<usize> = (0..self.servos.len())
-                        .filter(|&k| !self.servos[k].is_deaf(now))
+                        .filter(|&k| self.hears(k, now))
                         .collect();
                     ks.sort_by_key(|&k| self.servos[k].id());
                     ks
@@ -648,7 +657,7 @@ impl ServoBus {
                 let data = &p[skip..];
                 let targets: Vec<usize> = if broadcast {
                     (0..self.servos.len())
-                        .filter(|&k| !self.servos[k].is_deaf(now))
+                        .filter(|&k| self.hears(k, now))
                         .collect()
                 } else {
                     self.servo_index(id, now).into_iter().collect()
@@ -670,7 +679,7 @@ impl ServoBus {
             ins::ACTION => {
                 let targets: Vec<usize> = if broadcast {
                     (0..self.servos.len())
-                        .filter(|&k| !self.servos[k].is_deaf(now))
+                        .filter(|&k| self.hears(k, now))
                         .collect()
                 } else {
                     self.servo_index(id, now).into_iter().collect()

@@ -280,3 +280,24 @@ fn ftdi_latency_lookup_is_harmless_elsewhere() {
         "{w}"
     );
 }
+
+#[test]
+fn servos_at_another_baud_rate_do_not_answer() {
+    use arm_hw::sim::{ServoBus, SimServo};
+    let mut sim = ServoBus::new(Protocol::V2);
+    let mut slow = SimServo::new(Model::Xl430W250, 1); // factory 57600 bps
+    slow.set(&arm_hw::tables::xl430::ID, 1);
+    sim.add(slow);
+    let mut fast = SimServo::new(Model::Xl430W250, 2);
+    fast.set(&arm_hw::tables::xl430::BAUD_RATE, 3);
+    sim.add(fast);
+    let (found, _) = arm_hw::bus::scan_all(
+        SimTransport::new(sim, 1_000_000),
+        &[1_000_000, 57_600],
+        &[Protocol::V2],
+        0..=3,
+    )
+    .unwrap();
+    let got: Vec<(u8, u32)> = found.iter().map(|f| (f.id, f.baud)).collect();
+    assert_eq!(got, [(2, 1_000_000), (1, 57_600)]);
+}
