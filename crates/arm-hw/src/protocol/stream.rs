@@ -76,6 +76,7 @@ pub struct StreamDecoder<const N: usize> {
     /// Bytes at the front that belong to the packet last returned.
     consumed: usize,
     dropped: usize,
+    corrupt_id: Option<u8>,
 }
 
 impl<const N: usize> StreamDecoder<N> {
@@ -88,6 +89,7 @@ impl<const N: usize> StreamDecoder<N> {
             len: 0,
             consumed: 0,
             dropped: 0,
+            corrupt_id: None,
         }
     }
 
@@ -128,6 +130,13 @@ impl<const N: usize> StreamDecoder<N> {
         self.dropped
     }
 
+    /// The ID field of the last packet skipped for a bad checksum/CRC (it may itself be
+    /// corrupted).
+    #[must_use]
+    pub fn corrupt_id(&self) -> Option<u8> {
+        self.corrupt_id
+    }
+
     /// Forget everything buffered.
     pub fn clear(&mut self) {
         self.len = 0;
@@ -165,6 +174,18 @@ impl<const N: usize> StreamDecoder<N> {
                 None
             }
             Scan::Corrupt { discard, error } => {
+                // The ID of a packet that failed its checksum/CRC (a servo answers those).
+                let id_at = discard - 1
+                    + match self.protocol {
+                        Protocol::V1 => 2,
+                        Protocol::V2 => 4,
+                    };
+                self.corrupt_id = match error {
+                    CodecError::Checksum { .. } | CodecError::Crc { .. } => {
+                        self.buf[..self.len].get(id_at).copied()
+                    }
+                    _ => None,
+                };
                 self.dropped += discard;
                 self.drop_front(discard);
                 Some(Err(error))

@@ -18,7 +18,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use crate::protocol::stream::StreamDecoder;
-use crate::protocol::{BROADCAST_ID, Protocol, instruction as ins, v1, v2};
+use crate::protocol::{BROADCAST_ID, CodecError, Protocol, instruction as ins, v1, v2};
 use crate::tables::Model;
 use crate::transport::{Transport, TransportError};
 
@@ -442,8 +442,20 @@ impl ServoBus {
             loop {
                 let (id, inst) = match self.decoder.next_frame() {
                     None => break,
-                    Some(Err(_)) => {
+                    Some(Err(e)) => {
                         self.stats.corrupt_packets += 1;
+                        // A servo answers a request to its ID that fails the checksum.
+                        let id = self.decoder.corrupt_id();
+                        if matches!(e, CodecError::Checksum { .. } | CodecError::Crc { .. }) {
+                            if let Some(k) = id.and_then(|id| self.servo_index(id, t_end)) {
+                                let err = match self.protocol {
+                                    Protocol::V1 => v1::error::CHECKSUM,
+                                    Protocol::V2 => v2::error::CRC,
+                                };
+                                let mut t = t_end;
+                                self.send_status(k, err, &[], &mut t, baud, out);
+                            }
+                        }
                         continue;
                     }
                     Some(Ok(f)) => {

@@ -310,3 +310,25 @@ fn serial_transport_over_the_pty_server() {
     let (packets, replies) = handle.join().unwrap().unwrap();
     assert_eq!((packets, replies), (2, 2));
 }
+
+#[test]
+fn a_corrupted_request_is_answered_with_the_checksum_error() {
+    for protocol in [Protocol::V1, Protocol::V2] {
+        let mut sim = ServoBus::course_arm(protocol);
+        let mut b = [0u8; 32];
+        let n = match protocol {
+            Protocol::V1 => v1::encode_read(&mut b, 2, 36, 2).unwrap(),
+            Protocol::V2 => v2::encode_read(&mut b, 2, 132, 4).unwrap(),
+        };
+        b[n - 1] ^= 0x01;
+        let mut out = Vec::new();
+        sim.receive(&b[..n], 0.01, 1_000_000, &mut out);
+        let bytes: Vec<u8> = out.iter().map(|x| x.1).collect();
+        let (s, _) = arm_hw::protocol::decode_status(protocol, &bytes).unwrap();
+        let expect = match protocol {
+            Protocol::V1 => v1::error::CHECKSUM,
+            Protocol::V2 => v2::error::CRC,
+        };
+        assert_eq!((s.id, s.error), (2, expect), "{protocol}");
+    }
+}
