@@ -5,7 +5,9 @@ use arm_hw::protocol::{v1, v2};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let [id, inst, params @ ..] = data else { return };
+    let [id, inst, params @ ..] = data else {
+        return;
+    };
     let mut buf = vec![0u8; 2 * params.len() + 16];
     if let Ok(n) = v1::encode(&mut buf, *id, *inst, params) {
         let (f, used) = v1::decode_frame(&buf[..n]).expect("v1 decodes what it encodes");

@@ -6,8 +6,14 @@ use arm_hw::sim::ServoBus;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&sel, rest)) = data.split_first() else { return };
-    let protocol = if sel & 1 == 0 { Protocol::V1 } else { Protocol::V2 };
+    let Some((&sel, rest)) = data.split_first() else {
+        return;
+    };
+    let protocol = if sel & 1 == 0 {
+        Protocol::V1
+    } else {
+        Protocol::V2
+    };
     let mut bus = ServoBus::course_arm(protocol);
     let mut out = Vec::new();
     let mut t = 0.0;

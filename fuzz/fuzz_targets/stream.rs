@@ -6,7 +6,9 @@ use arm_hw::protocol::stream::StreamDecoder;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&split, rest)) = data.split_first() else { return };
+    let Some((&split, rest)) = data.split_first() else {
+        return;
+    };
     for p in [Protocol::V1, Protocol::V2] {
         let mut d = StreamDecoder::<512>::new(p);
         for chunk in rest.chunks(usize::from(split) + 1) {
