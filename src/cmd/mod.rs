@@ -9,3 +9,4 @@ pub mod motion;
 pub mod hw;
 pub mod probe;
 pub mod report;
+pub mod vision;
