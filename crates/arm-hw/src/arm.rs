@@ -763,11 +763,56 @@ impl<T: Transport> Arm<T> {
         Ok(s)
     }
 
-    /// Set speed limits, hold the present position and turn the torque on.
+    /// The joint limits as servo position limits (ticks, low and high) of joint `j`.
+    fn limit_ticks(&self, j: usize) -> (i32, i32) {
+        let c = &self.cal.joints[j];
+        let (a, b) = (self.cal.ticks(j, c.min), self.cal.ticks(j, c.max));
+        (a.min(b).round() as i32, a.max(b).round() as i32)
+    }
+
+    /// Write the calibration's joint limits into the servos' own position limits (AX:
+    /// CW/CCW Angle Limit; X: Min/Max Position Limit), so that a servo refuses a goal
+    /// outside them even if a corrupted packet carried one. EEPROM: written only when
+    /// different; on X-series the torque must be off for it (it is turned off first).
+    ///
+    /// # Errors
+    /// Bus errors.
+    pub fn write_servo_limits(&mut self) -> Result<(), ArmError> {
+        for j in 0..4 {
+            let c = self.cal.joints[j];
+            let roles = c.model.roles();
+            let (lo, hi) = self.limit_ticks(j);
+            let now = (
+                self.bus.read_reg(c.id, &roles.min_position)?,
+                self.bus.read_reg(c.id, &roles.max_position)?,
+            );
+            if now == (lo, hi) {
+                continue;
+            }
+            if self.cal.protocol == Protocol::V2
+                && self.bus.read_reg(c.id, &roles.torque_enable)? != 0
+            {
+                self.bus.write_reg(c.id, &roles.torque_enable, 0)?;
+            }
+            // Widen before narrowing so that the pair stays ordered.
+            if lo < now.0 {
+                self.bus.write_reg(c.id, &roles.min_position, lo)?;
+                self.bus.write_reg(c.id, &roles.max_position, hi)?;
+            } else {
+                self.bus.write_reg(c.id, &roles.max_position, hi)?;
+                self.bus.write_reg(c.id, &roles.min_position, lo)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Write the joint limits into the servos ([`Arm::write_servo_limits`]), set the speed
+    /// limits, hold the present position and turn the torque on.
     ///
     /// # Errors
     /// Bus errors.
     pub fn torque_on(&mut self) -> Result<(), ArmError> {
+        self.write_servo_limits()?;
         let q = self.positions()?;
         for j in 0..4 {
             let c = self.cal.joints[j];

@@ -378,3 +378,30 @@ fn reliability_under_faults() {
         assert!(cal.check(&truth, None).is_ok());
     }
 }
+
+#[test]
+fn servos_refuse_goals_outside_the_joint_limits() {
+    let mut arm = Arm::simulated(Protocol::V1).unwrap();
+    arm.torque_on().unwrap();
+    // Joint 2's limits [0, pi] around q_centre = pi/2: 512 -+ 90 deg at 1023/300 ticks per deg.
+    let half: f64 = 90.0 * 1023.0 / 300.0;
+    let s = &arm.sim().servos()[1];
+    assert_eq!(s.get(&ax12a::CW_ANGLE_LIMIT), (512.0 - half).round() as i32);
+    assert_eq!(
+        s.get(&ax12a::CCW_ANGLE_LIMIT),
+        (512.0 + half).round() as i32
+    );
+    // A goal outside them that gets onto the wire anyway (a corrupted packet) is refused.
+    let before = arm.sim().servos()[1].get(&ax12a::GOAL_POSITION);
+    arm.bus_mut()
+        .sync_write(30, 2, &[2], &100u16.to_le_bytes())
+        .unwrap();
+    assert_eq!(arm.sim().servos()[1].get(&ax12a::GOAL_POSITION), before);
+    // The limits themselves are commandable.
+    arm.move_to(&Joints::new(0.0, 0.0, 0.0, 0.0), 3.0, None)
+        .unwrap();
+    assert_eq!(
+        arm.sim().servos()[1].get(&ax12a::GOAL_POSITION),
+        (512.0 - half).round() as i32
+    );
+}
