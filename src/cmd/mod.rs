@@ -2,11 +2,11 @@
 
 pub mod circle;
 pub mod detect;
+pub mod hw;
 pub mod kin;
 pub mod model;
-pub mod urdf;
 pub mod motion;
-pub mod hw;
 pub mod probe;
 pub mod report;
+pub mod urdf;
 pub mod vision;

@@ -2,8 +2,8 @@
 
 pub mod circle;
 pub mod figures;
+pub mod motion;
 pub mod plan;
+pub mod probe;
 pub mod run_circle;
 pub mod target;
-pub mod motion;
-pub mod probe;

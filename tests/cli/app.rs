@@ -80,7 +80,7 @@ fn a_bad_model_file_names_the_field_and_the_reason() {
             err.contains(field) && err.contains(reason),
             "{from} -> {to}: {err}"
         );
-        assert_eq!(err.trim_end().lines().count() <= 6, true, "{err}");
+        assert!(err.trim_end().lines().count() <= 6, "{err}");
     }
     let err = stderr_fail(&["model", "check", d.join("missing.toml").to_str().unwrap()]);
     assert!(err.contains("cannot read model file"), "{err}");
