@@ -9,12 +9,12 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def arm_cli() -> Path:
-    """The `arm-cli` binary: $ARM_CLI, else `cargo build --bin arm-cli` in the repo."""
+    """The `arm-cli` binary: $ARM_CLI, else built (with `arm-cli-vision` beside it) by cargo."""
     env = os.environ.get("ARM_CLI")
     if env:
         return Path(env)
     subprocess.run(
-        ["cargo", "build", "--quiet", "--bin", "arm-cli"], cwd=REPO, check=True
+        ["cargo", "build", "--quiet", "-p", "arm", "--bins"], cwd=REPO, check=True
     )
     target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
     return target / "debug" / "arm-cli"
