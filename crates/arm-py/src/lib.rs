@@ -10,6 +10,7 @@
 mod convert;
 mod dynamics;
 mod errors;
+mod hw;
 mod kin;
 mod model;
 mod plan;
@@ -25,5 +26,6 @@ fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
     kin::register(m)?;
     dynamics::register(m)?;
     plan::register(m)?;
+    hw::register(m)?;
     Ok(())
 }

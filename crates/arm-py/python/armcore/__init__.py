@@ -9,12 +9,18 @@ function takes ``model=`` to use another.
 """
 
 from armcore._armcore import (
+    Arm,
     ArmError,
     ArmModel,
+    Bus,
+    BusError,
+    BusTimeout,
+    CalibrationError,
     CirclePlan,
     IkSolution,
     JointLimitError,
     NumericalError,
+    ServoError,
     SingularError,
     UnreachableError,
     UnsupportedModelError,
@@ -59,12 +65,18 @@ from armcore._armcore import (
 from armcore import reference
 
 __all__ = [
+    "Arm",
     "ArmError",
     "ArmModel",
+    "Bus",
+    "BusError",
+    "BusTimeout",
+    "CalibrationError",
     "CirclePlan",
     "IkSolution",
     "JointLimitError",
     "NumericalError",
+    "ServoError",
     "SingularError",
     "UnreachableError",
     "UnsupportedModelError",

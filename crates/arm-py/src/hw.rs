@@ -1,0 +1,486 @@
+//! The bus and the arm: `armcore.Bus` (raw Dynamixel access) and `armcore.Arm` (joints via
+//! a calibration, torque, goals, state, the trajectory follower), each on the in-process
+//! simulator or a serial port. Both are context managers; leaving an `Arm` block turns the
+//! torque off.
+
+use std::sync::Mutex;
+
+use arm_core::Joints;
+use arm_hw::arm::{ArmError as HwArmError, Calibration, DynArm, FollowOptions};
+use arm_hw::sim::SimTransport;
+use arm_hw::transport::Transport;
+use arm_hw::{Bus, Error as BusErr, Protocol};
+use pyo3::create_exception;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+
+use crate::convert::{rows, small_array};
+use crate::errors::{ArmError, JointLimitError, bad_arg};
+
+create_exception!(
+    armcore,
+    BusError,
+    ArmError,
+    "A Dynamixel bus failure (transport, corrupt or unexpected reply)."
+);
+create_exception!(
+    armcore,
+    BusTimeout,
+    BusError,
+    "A servo did not answer in time; `id` is the servo asked."
+);
+create_exception!(
+    armcore,
+    ServoError,
+    ArmError,
+    "A servo reported a hardware error (overload, overheating, voltage); `id`, `bits`."
+);
+create_exception!(
+    armcore,
+    CalibrationError,
+    ArmError,
+    "The calibration (file) is invalid or does not match the servos."
+);
+
+type DynTransport = Box<dyn Transport + Send>;
+
+fn protocol_of(p: u8) -> PyResult<Protocol> {
+    match p {
+        1 => Ok(Protocol::V1),
+        2 => Ok(Protocol::V2),
+        _ => Err(bad_arg(
+            "protocol",
+            format!("{p} is not a Dynamixel protocol; use 1 (AX-12A) or 2 (X-series)"),
+        )),
+    }
+}
+
+fn bus_err(e: BusErr) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        BusErr::Timeout { id, .. } => {
+            let err = BusTimeout::new_err(msg);
+            Python::attach(|py| {
+                let _ = err.value(py).setattr("id", id);
+            });
+            err
+        }
+        BusErr::Servo { .. } => ServoError::new_err(msg),
+        _ => BusError::new_err(msg),
+    }
+}
+
+fn arm_err(e: HwArmError) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        HwArmError::Bus(b) => bus_err(b),
+        HwArmError::MissingServo { id, .. } => {
+            let err = BusTimeout::new_err(msg);
+            Python::attach(|py| {
+                let _ = err.value(py).setattr("id", id);
+            });
+            err
+        }
+        HwArmError::ServoAlarm { id, bits, .. } => {
+            let err = ServoError::new_err(msg);
+            Python::attach(|py| {
+                let v = err.value(py);
+                let _ = v.setattr("id", id);
+                let _ = v.setattr("bits", bits);
+            });
+            err
+        }
+        HwArmError::JointLimit {
+            joint,
+            value,
+            min,
+            max,
+            ..
+        } => {
+            let err = JointLimitError::new_err(msg);
+            Python::attach(|py| {
+                let v = err.value(py);
+                let _ = v.setattr("joint", joint);
+                let _ = v.setattr("value", value);
+                let _ = v.setattr("min", min);
+                let _ = v.setattr("max", max);
+            });
+            err
+        }
+        HwArmError::NotFinite { .. } | HwArmError::Options { .. } => {
+            pyo3::exceptions::PyValueError::new_err(msg)
+        }
+        HwArmError::WrongModel { .. }
+        | HwArmError::Calibration { .. }
+        | HwArmError::File { .. } => CalibrationError::new_err(msg),
+        _ => ArmError::new_err(msg),
+    }
+}
+
+fn poisoned() -> PyErr {
+    ArmError::new_err("the device was left in a bad state by an earlier failure; open it again")
+}
+
+/// A Dynamixel bus: the in-process simulator (`Bus.simulated()`) or a serial port
+/// (`Bus.open(port, baud, protocol)`).
+#[pyclass(name = "Bus", module = "armcore._armcore")]
+pub struct PyBus {
+    inner: Mutex<Option<Bus<DynTransport>>>,
+}
+
+impl PyBus {
+    fn with<R>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut Bus<DynTransport>) -> Result<R, BusErr> + Send,
+    ) -> PyResult<R>
+    where
+        R: Send,
+    {
+        let mut g = self.inner.lock().map_err(|_| poisoned())?;
+        let bus = g
+            .as_mut()
+            .ok_or_else(|| ArmError::new_err("the bus is closed"))?;
+        py.detach(|| f(bus)).map_err(bus_err)
+    }
+}
+
+#[pymethods]
+impl PyBus {
+    /// The simulated course arm's four servos (IDs 1-4) on `protocol` 1 (AX-12A) or 2
+    /// (XL430), in-process on a virtual clock.
+    #[staticmethod]
+    #[pyo3(signature = (protocol=1))]
+    fn simulated(protocol: u8) -> PyResult<Self> {
+        let p = protocol_of(protocol)?;
+        let t: DynTransport = Box::new(SimTransport::course_arm(p));
+        Ok(PyBus {
+            inner: Mutex::new(Some(Bus::new(t, p))),
+        })
+    }
+
+    /// A serial port (e.g. "/dev/ttyUSB0") at `baud` speaking `protocol`.
+    #[staticmethod]
+    #[pyo3(signature = (port, baud=1_000_000, protocol=1))]
+    fn open(py: Python<'_>, port: &str, baud: u32, protocol: u8) -> PyResult<Self> {
+        let p = protocol_of(protocol)?;
+        let t = py
+            .detach(|| arm_hw::transport::SerialTransport::open(port, baud))
+            .map_err(|e| bus_err(BusErr::from(e)))?;
+        let t: DynTransport = Box::new(t);
+        Ok(PyBus {
+            inner: Mutex::new(Some(Bus::new(t, p))),
+        })
+    }
+
+    /// Ping servo `id`: a dict with id, model_number, firmware (None where the protocol
+    /// does not say). Raises `BusTimeout` when it does not answer.
+    fn ping<'py>(&self, py: Python<'py>, id: u8) -> PyResult<Bound<'py, PyDict>> {
+        let p = self.with(py, |b| b.ping(id))?;
+        let d = PyDict::new(py);
+        d.set_item("id", p.id)?;
+        d.set_item("model_number", p.model_number)?;
+        d.set_item("firmware", p.firmware)?;
+        Ok(d)
+    }
+
+    /// Servos that answer among `ids` (default 0..=252): a list of dicts with id,
+    /// protocol, baud, model_number.
+    #[pyo3(signature = (ids=None))]
+    fn scan<'py>(
+        &self,
+        py: Python<'py>,
+        ids: Option<Vec<u8>>,
+    ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let ids: Vec<u8> = ids.unwrap_or_else(|| (0..=252).collect());
+        let found = self.with(py, move |b| b.scan(ids))?;
+        found
+            .into_iter()
+            .map(|f| {
+                let d = PyDict::new(py);
+                d.set_item("id", f.id)?;
+                d.set_item("protocol", if f.protocol == Protocol::V1 { 1 } else { 2 })?;
+                d.set_item("baud", f.baud)?;
+                d.set_item("model_number", f.model_number)?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// Read `length` bytes of servo `id`'s control table from `address`: bytes.
+    fn read<'py>(
+        &self,
+        py: Python<'py>,
+        id: u8,
+        address: u16,
+        length: usize,
+    ) -> PyResult<Bound<'py, PyBytes>> {
+        if length == 0 || length > 1024 {
+            return Err(bad_arg("length", "must be between 1 and 1024 bytes"));
+        }
+        let data = self.with(py, move |b| {
+            let mut buf = vec![0u8; length];
+            b.read(id, address, &mut buf).map(|()| buf)
+        })?;
+        Ok(PyBytes::new(py, &data))
+    }
+
+    /// Write `data` (bytes) to servo `id`'s control table at `address`.
+    fn write(&self, py: Python<'_>, id: u8, address: u16, data: Vec<u8>) -> PyResult<()> {
+        if data.is_empty() {
+            return Err(bad_arg("data", "is empty; pass at least one byte"));
+        }
+        self.with(py, move |b| b.write(id, address, &data))
+    }
+
+    /// Close the port (the simulator is dropped).
+    fn close(&self) -> PyResult<()> {
+        self.inner.lock().map_err(|_| poisoned())?.take();
+        Ok(())
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&self, _args: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<bool> {
+        self.close()?;
+        Ok(false)
+    }
+}
+
+/// The arm: four servos through a calibration (IDs, directions, centres, limits). Angles
+/// in rad, rates in rad/s. Leaving a `with` block turns the torque off.
+#[pyclass(name = "Arm", module = "armcore._armcore")]
+pub struct PyArm {
+    inner: Mutex<Option<DynArm>>,
+    simulated: bool,
+}
+
+impl PyArm {
+    fn with<R: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut DynArm) -> Result<R, HwArmError> + Send,
+    ) -> PyResult<R> {
+        let mut g = self.inner.lock().map_err(|_| poisoned())?;
+        let arm = g
+            .as_mut()
+            .ok_or_else(|| ArmError::new_err("the arm is closed"))?;
+        py.detach(|| f(arm)).map_err(arm_err)
+    }
+}
+
+fn joints_arg(q: &Bound<'_, PyAny>, name: &str) -> PyResult<Joints> {
+    let r = rows::<4>(q, name)?;
+    if r.batched {
+        return Err(bad_arg(name, "expected shape (4,), rad"));
+    }
+    Ok(Joints::from(r.row::<4>(0)))
+}
+
+fn load_calibration(path: Option<&str>, protocol: u8) -> PyResult<Calibration> {
+    match path {
+        Some(p) => Calibration::load(std::path::Path::new(p)).map_err(arm_err),
+        None => Ok(Calibration::course(protocol_of(protocol)?)),
+    }
+}
+
+#[pymethods]
+impl PyArm {
+    /// The simulated course arm in-process (AX-12A on protocol 1, XL430 on 2), virtual clock.
+    #[staticmethod]
+    #[pyo3(signature = (protocol=1))]
+    fn simulated(py: Python<'_>, protocol: u8) -> PyResult<Self> {
+        let p = protocol_of(protocol)?;
+        let cal = Calibration::course(p);
+        let arm = py
+            .detach(|| {
+                let t: DynTransport = Box::new(SimTransport::course_arm(p));
+                DynArm::new(Bus::new(t, p), cal)
+            })
+            .map_err(arm_err)?;
+        Ok(PyArm {
+            inner: Mutex::new(Some(arm)),
+            simulated: true,
+        })
+    }
+
+    /// The arm on serial `port` (or the calibration file's port), with the calibration
+    /// file `calibration` (TOML) or the course default for `protocol`. Without any port
+    /// it is the simulated arm.
+    #[staticmethod]
+    #[pyo3(signature = (port=None, *, calibration=None, protocol=1))]
+    fn open(
+        py: Python<'_>,
+        port: Option<&str>,
+        calibration: Option<&str>,
+        protocol: u8,
+    ) -> PyResult<Self> {
+        let cal = load_calibration(calibration, protocol)?;
+        let simulated = port.is_none() && cal.port.is_none();
+        let (arm, _warnings) = py
+            .detach(|| DynArm::open_or_simulate(&cal, port))
+            .map_err(arm_err)?;
+        Ok(PyArm {
+            inner: Mutex::new(Some(arm)),
+            simulated,
+        })
+    }
+
+    /// `True` for the in-process simulator.
+    #[getter]
+    fn is_simulated(&self) -> bool {
+        self.simulated
+    }
+
+    /// Joint angles, (4,) rad.
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let q = self.with(py, |a| a.positions())?;
+        small_array(py, &[4], q.as_slice())
+    }
+
+    /// The full state: dict of q (4,) rad, qd (4,) rad/s, load (4,) fraction of stall,
+    /// temperature_c (4,), voltage_v (4,).
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.with(py, |a| a.state())?;
+        let d = PyDict::new(py);
+        d.set_item("q", small_array(py, &[4], s.q.as_slice())?)?;
+        d.set_item("qd", small_array(py, &[4], s.qd.as_slice())?)?;
+        d.set_item("load", small_array(py, &[4], s.load.as_slice())?)?;
+        d.set_item("temperature_c", small_array(py, &[4], &s.temperature_c)?)?;
+        d.set_item("voltage_v", small_array(py, &[4], &s.voltage_v)?)?;
+        Ok(d)
+    }
+
+    /// Turn the torque on (the servos hold their positions).
+    fn torque_on(&self, py: Python<'_>) -> PyResult<()> {
+        self.with(py, |a| a.torque_on())
+    }
+
+    /// Turn the torque off (the arm goes limp).
+    fn torque_off(&self, py: Python<'_>) -> PyResult<()> {
+        self.with(py, |a| a.torque_off())
+    }
+
+    /// Send goal angles `q` ((4,) rad), checked against the limits first
+    /// (`JointLimitError`, nothing sent).
+    fn command(&self, py: Python<'_>, q: &Bound<'_, PyAny>) -> PyResult<()> {
+        let q = joints_arg(q, "q")?;
+        self.with(py, move |a| a.command(&q))
+    }
+
+    /// Wait `seconds` (virtual time on the simulator, real time on a port).
+    fn wait(&self, py: Python<'_>, seconds: f64) -> PyResult<()> {
+        if !(seconds.is_finite() && seconds >= 0.0) {
+            return Err(bad_arg("seconds", "must be a finite, non-negative number"));
+        }
+        self.with(py, move |a| a.wait(seconds))
+    }
+
+    /// The bus clock, s.
+    fn now(&self, py: Python<'_>) -> PyResult<f64> {
+        self.with(py, |a| Ok(a.now()))
+    }
+
+    /// Move to `q` ((4,) rad) along a smooth path in `duration` seconds, at `rate_hz`:
+    /// returns the follower's report (dict).
+    #[pyo3(signature = (q, duration, *, rate_hz=50.0))]
+    fn move_to<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        duration: f64,
+        rate_hz: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let q = joints_arg(q, "q")?;
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(bad_arg("duration", "must be a positive number of seconds"));
+        }
+        let opts = FollowOptions::new(rate_hz, duration);
+        let rep = self.with(py, move |a| {
+            a.move_to(&q, duration, Some(&opts)).map_err(|e| e.error)
+        })?;
+        report(py, &rep)
+    }
+
+    /// Follow the joint trajectory `samples` ((M, 4) rad, taken at `rate_hz`, the first at
+    /// t = 0): goals are sent at that rate and the state read back. Returns the report
+    /// (dict: cycles, failed_cycles, overruns, max/rms following error (4,) rad, elapsed_s).
+    #[pyo3(signature = (samples, rate_hz))]
+    fn follow<'py>(
+        &self,
+        py: Python<'py>,
+        samples: &Bound<'py, PyAny>,
+        rate_hz: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let r = rows::<4>(samples, "samples")?;
+        if !r.batched || r.n < 1 {
+            return Err(bad_arg("samples", "expected shape (M, 4) with M >= 1, rad"));
+        }
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(bad_arg("rate_hz", "must be a positive rate in Hz"));
+        }
+        let qs: Vec<Joints> = (0..r.n).map(|i| Joints::from(r.row::<4>(i))).collect();
+        let opts = FollowOptions::new(rate_hz, (qs.len() - 1) as f64 / rate_hz);
+        let rep = self.with(py, move |a| {
+            let traj = |t: f64| {
+                let k = ((t * rate_hz).round().max(0.0) as usize).min(qs.len() - 1);
+                qs[k]
+            };
+            a.follow(traj, &opts, |_| {}).map_err(|e| e.error)
+        })?;
+        report(py, &rep)
+    }
+
+    /// Turn the torque off and release the port.
+    fn close(&self, py: Python<'_>) -> PyResult<()> {
+        let mut g = self.inner.lock().map_err(|_| poisoned())?;
+        if let Some(mut a) = g.take() {
+            py.detach(|| a.torque_off()).map_err(arm_err)?;
+        }
+        Ok(())
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&self, py: Python<'_>, _args: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<bool> {
+        self.close(py)?;
+        Ok(false)
+    }
+}
+
+fn report<'py>(py: Python<'py>, r: &arm_hw::arm::FollowReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("cycles", r.cycles)?;
+    d.set_item("planned_cycles", r.planned_cycles)?;
+    d.set_item("failed_cycles", r.failed_cycles)?;
+    d.set_item("overruns", r.overruns)?;
+    d.set_item(
+        "max_following_error",
+        small_array(py, &[4], r.max_following_error.as_slice())?,
+    )?;
+    d.set_item(
+        "rms_following_error",
+        small_array(py, &[4], r.rms_following_error.as_slice())?,
+    )?;
+    d.set_item("elapsed_s", r.elapsed_s)?;
+    d.set_item("stopped", r.stopped.map(|s| format!("{s:?}")))?;
+    Ok(d)
+}
+
+/// Register the classes and exceptions.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("BusError", py.get_type::<BusError>())?;
+    m.add("BusTimeout", py.get_type::<BusTimeout>())?;
+    m.add("ServoError", py.get_type::<ServoError>())?;
+    m.add("CalibrationError", py.get_type::<CalibrationError>())?;
+    m.add_class::<PyBus>()?;
+    m.add_class::<PyArm>()?;
+    Ok(())
+}
