@@ -110,7 +110,37 @@ fn symmetrize_upper(d: &mut MassMatrix) {
 /// `Jv_i`, `Jw_i` the Jacobians of link i's centre of mass.
 #[must_use]
 pub fn mass_matrix(model: &ArmModel, kin: &Kinematics) -> MassMatrix {
-    mass_matrix_of(&com_terms(model, kin))
+    // The rotational part in each link's own axes, z_a . R I R^T z_b = (R^T z_a) . I (R^T z_b):
+    // no rotated inertia tensors to form.
+    let mut z = [Vector3::zeros(); 4];
+    let mut o = [Vector3::zeros(); 4];
+    for j in 0..4 {
+        let f = &kin.frames[j];
+        z[j] = f.rotation.matrix().column(2).into_owned();
+        o[j] = f.translation.vector;
+    }
+    let mut d = MassMatrix::zeros();
+    for i in 0..4 {
+        let link = &model.links[i];
+        let f = &kin.frames[i + 1];
+        let r = f.rotation.matrix();
+        let pc = f.translation.vector + r * link.com;
+        let mut lever = [Vector3::zeros(); 4];
+        let mut local = [Vector3::zeros(); 4];
+        let mut i_local = [Vector3::zeros(); 4];
+        for j in 0..=i {
+            lever[j] = z[j].cross(&(pc - o[j]));
+            local[j] = r.tr_mul(&z[j]);
+            i_local[j] = link.inertia * local[j];
+        }
+        for a in 0..=i {
+            for b in a..=i {
+                d[(a, b)] += link.mass * lever[a].dot(&lever[b]) + local[a].dot(&i_local[b]);
+            }
+        }
+    }
+    symmetrize_upper(&mut d);
+    d
 }
 
 /// The partial derivatives `dD/dq_k`, k = 0..3 (kg m^2/rad), analytic: the CoM Jacobian
