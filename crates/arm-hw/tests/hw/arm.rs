@@ -405,3 +405,31 @@ fn servos_refuse_goals_outside_the_joint_limits() {
         (512.0 - half).round() as i32
     );
 }
+
+#[test]
+fn moves_are_limited_by_the_speed_limit() {
+    for protocol in [Protocol::V1, Protocol::V2] {
+        let mut arm = Arm::simulated(protocol).unwrap();
+        arm.torque_on().unwrap();
+        let limit = arm.calibration().joints[0].max_speed;
+        let mut q = home();
+        q[0] = 1.5;
+        arm.command(&q).unwrap();
+        arm.wait(0.2).unwrap();
+        let s = arm.state().unwrap();
+        // Moving at the limit (its register's resolution: 0.111 / 0.229 rpm), halfway there.
+        assert!(
+            (s.qd[0] - limit).abs() < 0.05,
+            "{protocol}: {} rad/s",
+            s.qd[0]
+        );
+        assert!(s.q[0] > 0.4 && s.q[0] < 0.62, "{protocol}: at {}", s.q[0]);
+        arm.wait(1.0).unwrap();
+        let s = arm.state().unwrap();
+        assert!(
+            (s.q[0] - 1.5).abs() < 0.01 && s.qd[0].abs() < 0.05,
+            "{protocol}: {:?}",
+            s.q
+        );
+    }
+}
