@@ -626,8 +626,13 @@ impl<T: Transport> Arm<T> {
     /// Wait `seconds` on the transport's clock (virtual on the simulator).
     ///
     /// # Errors
-    /// Never at present; kept fallible for transports that may fail.
+    /// [`ArmError::NotFinite`] for a NaN or infinite wait.
     pub fn wait(&mut self, seconds: f64) -> Result<(), ArmError> {
+        if !seconds.is_finite() || seconds > 1e9 {
+            return Err(ArmError::NotFinite {
+                what: "the wait time".to_owned(),
+            });
+        }
         let t = self.bus.transport().now() + Duration::from_secs_f64(seconds.max(0.0));
         self.bus.transport_mut().sleep_until(t);
         Ok(())
