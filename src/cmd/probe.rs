@@ -2,12 +2,12 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 
 use crate::model_file;
 use crate::record::{Recorder, RunInfo, now_ns};
-use crate::tasks::probe::{ProbeConfig, ProbeReport, run_probe};
+use crate::tasks::probe::{CameraSource, ProbeConfig, ProbeReport, run_probe};
 use crate::tasks::target::{TargetArgs, open_target};
 
 /// Arguments of `arm-cli probe`.
@@ -34,9 +34,15 @@ pub struct ProbeArgs {
     /// Arm model file (TOML) instead of the built-in DTU arm.
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
-    /// A real camera (V4L2 device); only with --port. Not supported yet in this build.
-    #[arg(long, value_name = "DEV")]
+    /// Take the pictures with a real camera (device index or path, e.g. 0 or /dev/video2)
+    /// or from image files (a folder, one image per view) instead of rendering a scene.
+    /// There is no ground truth then: errors are from the tip to the located candies.
+    #[arg(long, value_name = "SRC")]
     pub camera: Option<String>,
+    /// Camera intrinsics file (from arm-vision's calibration) for --camera; the C270
+    /// values of spec/ARM.md otherwise.
+    #[arg(long, value_name = "FILE")]
+    pub intrinsics: Option<PathBuf>,
     /// Where to run.
     #[command(flatten)]
     pub target: TargetArgs,
@@ -47,11 +53,26 @@ pub fn run(args: &ProbeArgs) -> Result<()> {
     if args.candies == 0 || args.candies > 60 {
         bail!("--candies must be between 1 and 60 (the probe area holds about 60 Smarties)");
     }
-    if args.camera.is_some() || args.target.port.is_some() {
+    if args.target.port.is_some() && args.camera.is_none() {
         bail!(
-            "probing a real arm with a real camera is not available yet; run without --port/--camera for the simulated arm"
+            "a real arm needs a real camera: add --camera DEV (the rendered scene only fits the simulated arm)"
         );
     }
+    let intrinsics = match &args.intrinsics {
+        Some(p) => arm_vision::Intrinsics::load(p)
+            .with_context(|| format!("cannot read the intrinsics {}", p.display()))?,
+        None => arm_vision::Intrinsics::c270(),
+    };
+    let mut capture = match &args.camera {
+        Some(src) => Some(
+            arm_vision::capture::Capture::open(
+                &arm_vision::capture::Source::parse(src),
+                Some((intrinsics.width, intrinsics.height)),
+            )
+            .with_context(|| format!("cannot open the camera {src}"))?,
+        ),
+        None => None,
+    };
     let model = model_file::load_model(args.model.as_deref())?;
     let cfg = ProbeConfig {
         seed: args.seed,
@@ -82,6 +103,10 @@ pub fn run(args: &ProbeArgs) -> Result<()> {
         start,
         !args.fast,
         args.plots.as_deref(),
+        capture.as_mut().map(|capture| CameraSource {
+            capture,
+            intrinsics,
+        }),
     );
     let stopped = target.stop();
     if let Some(r) = rec {
@@ -99,14 +124,22 @@ pub fn run(args: &ProbeArgs) -> Result<()> {
 
 /// Print a probe report as text.
 pub fn print_report(r: &ProbeReport) {
-    println!(
-        "Problem 11b: {} candies ({} red), seed {}; {} views (unseen share of the area {:.1} %)",
-        r.candies,
-        r.reds,
-        r.seed,
-        r.views,
-        r.unseen_fraction * 100.0
-    );
+    if r.ground_truth {
+        println!(
+            "Problem 11b: {} candies ({} red), seed {}; {} views (unseen share of the area {:.1} %)",
+            r.candies,
+            r.reds,
+            r.seed,
+            r.views,
+            r.unseen_fraction * 100.0
+        );
+    } else {
+        println!(
+            "Problem 11b with a camera: {} views (unseen share of the area {:.1} %)",
+            r.views,
+            r.unseen_fraction * 100.0
+        );
+    }
     println!("  detections per view: {:?}", r.detections_per_view);
     println!(
         "{:>3} {:>9} {:>9} {:>9} {:>8} {:>10} {:>9} {:>6}",
@@ -126,8 +159,20 @@ pub fn print_report(r: &ProbeReport) {
             t.nearest.as_ref().map_or("-", |(_, c)| c.as_str()),
             t.horizontal_error_mm,
             t.error_mm,
-            if t.hit { "yes" } else { "NO" }
+            match (r.ground_truth, t.hit) {
+                (false, _) => "-",
+                (true, true) => "yes",
+                (true, false) => "NO",
+            }
         );
+    }
+    if !r.ground_truth {
+        println!(
+            "  touched {} located candies (real camera: no ground truth; errors are tip to located candy); {:.1} s of arm time",
+            r.touches.iter().filter(|t| t.skipped.is_none()).count(),
+            r.run_time_s
+        );
+        return;
     }
     println!(
         "  touched {} of {} red candies; missed {}, wrong touches {}; touch error max {:.2} mm, mean {:.2} mm; {:.1} s of arm time",

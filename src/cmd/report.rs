@@ -47,6 +47,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
             now_ns(),
             false,
             Some(&args.out.join("figures")),
+            None,
         );
         target.stop()?;
         Some(r?)

@@ -354,7 +354,7 @@ pub fn write_report(inputs: &ReportInputs, dir: &Path) -> Result<PathBuf> {
             let _ = writeln!(
                 o,
                 "\nTouched {} of {} red candies, missed {}, wrong touches {}; touch error max \
-                 {:.2} mm, mean {:.2} mm.\n\n![map](figures/probe_map.png)\n\n![a view](figures/probe_view_1.png)\n",
+                 {:.2} mm, mean {:.2} mm.\n\n![map](figures/probe_map.png)\n\n![a view](figures/probe_view_01.png)\n",
                 r.touches.iter().filter(|t| t.hit).count(),
                 r.reds,
                 r.missed.len(),

@@ -349,6 +349,22 @@ pub struct ProbeReport {
     pub mean_error_mm: f64,
     /// Trajectory (virtual or real) time of the run, s.
     pub run_time_s: f64,
+    /// `true` for a rendered scene scored against its ground truth; `false` with a real
+    /// camera, where the errors are from the tip to the located candies.
+    pub ground_truth: bool,
+}
+
+/// A real camera (or image files) instead of the rendered scene.
+pub struct CameraSource<'a> {
+    /// Where the frames come from; one frame is taken at each view.
+    pub capture: &'a mut arm_vision::capture::Capture,
+    /// The camera's intrinsics.
+    pub intrinsics: Intrinsics,
+}
+
+/// The picture of one view (rendered or captured).
+struct Scene {
+    image: Image,
 }
 
 /// The run's clock and sinks.
@@ -461,6 +477,10 @@ fn touching_border(b: &Blob, w: usize, h: usize) -> bool {
     clippy::too_many_lines,
     reason = "one linear sequence: views, detection, merge, touches, scoring"
 )]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the arm, the scene and each optional sink (recording, plots, camera) are independent"
+)]
 pub fn run_probe(
     model: &ArmModel,
     cfg: &ProbeConfig,
@@ -469,9 +489,17 @@ pub fn run_probe(
     start_ns: u64,
     realtime: bool,
     plots_dir: Option<&Path>,
+    mut camera_source: Option<CameraSource<'_>>,
 ) -> Result<ProbeReport> {
-    let truth = random_scene(cfg)?;
-    let intr = Intrinsics::c270();
+    // A real camera sees a real table: there is no ground truth to score against.
+    let truth = if camera_source.is_some() {
+        Vec::new()
+    } else {
+        random_scene(cfg)?
+    };
+    let intr = camera_source
+        .as_ref()
+        .map_or_else(Intrinsics::c270, |c| c.intrinsics);
     let (views, unseen) = plan_views(model, cfg, &intr)?;
     let q0 = target.read()?.position;
     let mut run = Runner {
@@ -501,11 +529,30 @@ pub fn run_probe(
         let m = run.hold(&view.q, cfg.hold)?;
         // The image is taken where the arm measures itself to be.
         let camera = forward(model, &m.position).camera_optical(model);
-        let mut sc = SceneConfig::new(cfg.seed.wrapping_mul(31).wrapping_add(k as u64), camera);
-        sc.intrinsics = intr;
-        sc.table_z = cfg.table_z;
-        sc.candies = Some(truth.clone());
-        let scene = render_scene(&sc).with_context(|| format!("cannot render view {}", k + 1))?;
+        let scene_image = match camera_source.as_mut() {
+            Some(src) => src
+                .capture
+                .frame()
+                .with_context(|| format!("cannot take the picture of view {}", k + 1))?
+                .with_context(|| {
+                    format!(
+                        "the image source ran out of frames at view {} of {}",
+                        k + 1,
+                        views.len()
+                    )
+                })?,
+            None => {
+                let mut sc =
+                    SceneConfig::new(cfg.seed.wrapping_mul(31).wrapping_add(k as u64), camera);
+                sc.intrinsics = intr;
+                sc.table_z = cfg.table_z;
+                sc.candies = Some(truth.clone());
+                render_scene(&sc)
+                    .with_context(|| format!("cannot render view {}", k + 1))?
+                    .image
+            }
+        };
+        let scene = Scene { image: scene_image };
         let blobs = detect(&scene.image.view()?, &params)
             .with_context(|| format!("detection failed in view {}", k + 1))?;
         let kept: Vec<&Blob> = blobs
@@ -581,10 +628,11 @@ pub fn run_probe(
                 .iter()
                 .zip(&world)
                 .map(|(b, w)| {
-                    let ok = truth.iter().any(|c| {
-                        c.colour == CandyColour::Red
-                            && (c.centre.x - w.x).hypot(c.centre.y - w.y) < HIT_RADIUS_M
-                    });
+                    let ok = truth.is_empty()
+                        || truth.iter().any(|c| {
+                            c.colour == CandyColour::Red
+                                && (c.centre.x - w.x).hypot(c.centre.y - w.y) < HIT_RADIUS_M
+                        });
                     Marker {
                         x: b.centroid_px.x,
                         y: b.centroid_px.y,
@@ -596,7 +644,7 @@ pub fn run_probe(
                 .collect();
             plots::save_image(
                 dir,
-                &format!("probe_view_{}", k + 1),
+                &format!("probe_view_{:02}", k + 1),
                 &format!(
                     "view {} of {}: {} red candies detected",
                     k + 1,
@@ -702,6 +750,16 @@ pub fn run_probe(
             .map(|(i, c)| (i, (c.centre.x - tip.x).hypot(c.centre.y - tip.y)))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         let (nearest, horiz, err, hit) = match nearest {
+            // Without ground truth: how well the tip reached the located candy.
+            None if camera_source.is_some() => {
+                let top = Vector3::new(x, y, top_z);
+                (
+                    None,
+                    (tip.x - x).hypot(tip.y - y) * 1000.0,
+                    (tip - top).norm() * 1000.0,
+                    false,
+                )
+            }
             Some((i, dh)) => {
                 let c = &truth[i];
                 let top = Vector3::new(c.centre.x, c.centre.y, top_z);
@@ -775,6 +833,7 @@ pub fn run_probe(
             hits.iter().sum::<f64>() / hits.len() as f64
         },
         run_time_s: run.t,
+        ground_truth: camera_source.is_none(),
     })
 }
 

@@ -320,8 +320,72 @@ fn report_answers_every_problem() {
         "tip_path.png",
         "condition.png",
         "probe_map.png",
-        "probe_view_1.png",
+        "probe_view_01.png",
     ] {
         assert!(d.join("figures").join(f).exists(), "{f}");
     }
+}
+
+#[test]
+fn probe_with_image_files_instead_of_a_camera_finds_the_same_candies() {
+    let d = tmp("probe-files");
+    let plots = d.join("plots");
+    let sim = arm_cli_json(&[
+        "probe",
+        "--fast",
+        "--json",
+        "--seed",
+        "8",
+        "--candies",
+        "10",
+        "--plots",
+        plots.to_str().unwrap(),
+    ]);
+    // The annotated views of the simulated run stand in for the camera's pictures.
+    let frames = d.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    for e in std::fs::read_dir(&plots).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_str().unwrap().to_owned();
+        if name.starts_with("probe_view_") && name.ends_with(".png") {
+            std::fs::copy(&p, frames.join(&name)).unwrap();
+        }
+    }
+    let cam = arm_cli_json(&[
+        "probe",
+        "--fast",
+        "--json",
+        "--seed",
+        "8",
+        "--candies",
+        "10",
+        "--camera",
+        frames.to_str().unwrap(),
+    ]);
+    assert_eq!(cam["ground_truth"], false);
+    let pos = |r: &serde_json::Value| -> Vec<(f64, f64)> {
+        r["located"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| {
+                (
+                    l["position"][0].as_f64().unwrap(),
+                    l["position"][1].as_f64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let (a, b) = (pos(&sim), pos(&cam));
+    assert_eq!(a.len(), b.len());
+    for (p, q) in a.iter().zip(&b) {
+        assert!((p.0 - q.0).hypot(p.1 - q.1) < 0.002, "{p:?} vs {q:?}");
+    }
+    let err = stderr_fail(&[
+        "probe",
+        "--fast",
+        "--camera",
+        d.join("empty").to_str().unwrap(),
+    ]);
+    assert!(err.contains("camera") || err.contains("frames"), "{err}");
 }
