@@ -881,3 +881,63 @@ fn write_map(dir: &Path, truth: &[Candy], touches: &[Touch], cfg: &ProbeConfig) 
     plots::save(&fig, dir)?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenes_fill_the_sector_without_overlaps() {
+        let cfg = ProbeConfig {
+            seed: 3,
+            candies: 30,
+            ..ProbeConfig::default()
+        };
+        let s = random_scene(&cfg).unwrap();
+        assert_eq!(s.len(), 30);
+        let reds = s.iter().filter(|c| c.colour == CandyColour::Red).count();
+        // About the asked share of red.
+        let want = 30.0 * cfg.red_fraction;
+        assert!((reds as f64 - want).abs() <= 1.0, "{reds} red of 30");
+        for (i, a) in s.iter().enumerate() {
+            assert!(cfg.sector.contains(a.centre.x, a.centre.y, 0.0));
+            assert!((a.centre.z - 0.002).abs() < 1e-12);
+            for b in &s[i + 1..] {
+                assert!((a.centre - b.centre).norm() >= 0.013 - 1e-12);
+            }
+        }
+        // The same seed gives the same scene; another seed another one.
+        assert_eq!(random_scene(&cfg).unwrap(), s);
+        let other = random_scene(&ProbeConfig { seed: 4, ..cfg }).unwrap();
+        assert_ne!(other, s);
+    }
+
+    #[test]
+    fn the_views_see_the_whole_area_within_the_limits() {
+        let m = ArmModel::dtu();
+        let intr = Intrinsics::c270();
+        let (views, unseen) = plan_views(&m, &ProbeConfig::default(), &intr).unwrap();
+        assert!(unseen < 1e-9, "unseen {unseen}");
+        assert!(views.len() >= 2, "one picture cannot hold the whole area");
+        let s = Sector::course();
+        for v in &views {
+            m.check_limits(&v.q).unwrap();
+            // Every view looks down at the table.
+            let axis = v.camera.rotation * Vector3::z();
+            assert!(axis.z < -0.4, "{axis:?}");
+            // ... from above the table, over the probe area's neighbourhood.
+            let c = v.camera.translation.vector;
+            assert!(c.z > 0.05 && s.contains(c.x, c.y, 0.06), "{c:?}");
+        }
+    }
+
+    #[test]
+    fn too_many_candies_are_refused() {
+        let cfg = ProbeConfig {
+            candies: 500,
+            ..ProbeConfig::default()
+        };
+        let e = random_scene(&cfg).unwrap_err();
+        assert!(format!("{e}").contains("fewer"), "{e}");
+    }
+}
