@@ -316,9 +316,13 @@ fn masks(m: &Mat, format: PixelFormat, params: &DetectorParams) -> Result<Vec<(P
     if n > 300 {
         return Ok(vec![(Point::new(0, 0), mask_full(m, format, params)?)]);
     }
+    // How far morphology reaches (erosion + dilation of each kernel), and so the band
+    // along a window's edge whose mask is not exact; a region reaches at most a sample
+    // step plus half a closing beyond its samples, so windows extend past that.
     #[allow(clippy::cast_possible_wrap, reason = "validated <= 101")]
-    let reach = (params.open_px + params.close_px) as i32 + 4;
-    let outer = 2 * reach + STEP + 2;
+    let (open_r, close_r) = ((params.open_px / 2) as i32, (params.close_px / 2) as i32);
+    let reach = 2 * (open_r + close_r);
+    let outer = reach + STEP + close_r + 4;
     let (sx, sy) = (
         f64::from(w) / f64::from(small.cols()),
         f64::from(h) / f64::from(small.rows()),
@@ -393,7 +397,7 @@ fn mask_full(
         (imgproc::MORPH_CLOSE, params.close_px),
     ] {
         if side > 1 {
-            let src = acc.try_clone()?;
+            let src = std::mem::take(&mut acc);
             imgproc::morphology_ex(
                 &src,
                 &mut acc,
@@ -441,8 +445,9 @@ fn mask_raw(
             cvcore::in_range(&hsv, &lo, &hi, &mut acc)?;
         } else {
             cvcore::in_range(&hsv, &lo, &hi, &mut band)?;
-            let prev = acc.try_clone()?;
-            cvcore::bitwise_or(&prev, &band, &mut acc, &cvcore::no_array())?;
+            let mut out = Mat::default();
+            cvcore::bitwise_or(&acc, &band, &mut out, &cvcore::no_array())?;
+            acc = out;
         }
     }
     Ok(acc)
