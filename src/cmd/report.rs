@@ -23,6 +23,9 @@ pub struct ReportArgs {
     /// Skip the simulated probe run of problem 11b.
     #[arg(long)]
     pub no_probe: bool,
+    /// Skip running the circle on the simulated arm.
+    #[arg(long)]
+    pub no_run: bool,
     /// Seed of the probe scene.
     #[arg(long, default_value_t = 11)]
     pub seed: u64,
@@ -52,6 +55,20 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         target.stop()?;
         Some(r?)
     };
+    let circle_run = if args.no_run {
+        None
+    } else {
+        let run = crate::tasks::run_circle::RunArgs {
+            fast: true,
+            ..crate::tasks::run_circle::RunArgs::default()
+        };
+        Some(crate::tasks::run_circle::execute(
+            &model,
+            &arm_core::plan::PlanConfig::default(),
+            &run,
+            "arm-cli report",
+        )?)
+    };
     let path = write_report(
         &ReportInputs {
             model,
@@ -61,6 +78,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
             ),
             probe,
             probe_config,
+            circle_run,
         },
         &args.out,
     )?;

@@ -27,6 +27,8 @@ pub struct ReportInputs {
     pub probe: Option<ProbeReport>,
     /// The probe's settings.
     pub probe_config: ProbeConfig,
+    /// The circle run on the simulated arm, when one was made.
+    pub circle_run: Option<crate::tasks::run_circle::RunSummary>,
 }
 
 fn pose_table(out: &mut String, p: &Pose, unit_mm: bool) {
@@ -312,6 +314,32 @@ pub fn write_report(inputs: &ReportInputs, dir: &Path) -> Result<PathBuf> {
         t.worst_joint,
         t.stall_ratio
     );
+
+    if let Some(r) = &inputs.circle_run {
+        let _ = writeln!(
+            o,
+            "### Running it\n\nThe 5-knot trajectory sampled at 100 Hz and sent to the simulated \
+             AX-12A arm (Protocol 1.0 bus at 1 Mbps on a virtual clock): {} of {} cycles, loop rate \
+             {:.1} Hz. Commanded minus measured joint angles, max ({:.4}, {:.4}, {:.4}, {:.4}) rad, \
+             rms ({:.4}, {:.4}, {:.4}, {:.4}) rad; the measured tip is up to {:.2} mm (rms {:.2} mm) \
+             from the commanded one and up to {:.2} mm from the exact circle: the servos' \
+             proportional compliance lags behind the goals.\n",
+            r.cycles,
+            r.planned_cycles,
+            r.loop_rate_hz,
+            r.max_joint_error_rad[0],
+            r.max_joint_error_rad[1],
+            r.max_joint_error_rad[2],
+            r.max_joint_error_rad[3],
+            r.rms_joint_error_rad[0],
+            r.rms_joint_error_rad[1],
+            r.rms_joint_error_rad[2],
+            r.rms_joint_error_rad[3],
+            r.max_tip_error_mm,
+            r.rms_tip_error_mm,
+            r.max_circle_error_mm
+        );
+    }
 
     // Problem 11b.
     o.push_str("## Problem 11b: see and touch the red candies\n\n");
