@@ -14,6 +14,7 @@ mod hw;
 mod kin;
 mod model;
 mod plan;
+mod vision;
 
 use pyo3::prelude::*;
 
@@ -27,5 +28,6 @@ fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dynamics::register(m)?;
     plan::register(m)?;
     hw::register(m)?;
+    vision::register(m)?;
     Ok(())
 }

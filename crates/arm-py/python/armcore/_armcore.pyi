@@ -22,14 +22,20 @@ __all__ = [
     "SingularError",
     "UnreachableError",
     "UnsupportedModelError",
+    "VisionError",
     "__version__",
+    "back_project",
     "bias_torques",
+    "c270_intrinsics",
+    "calibrate",
     "camera_optical_pose",
     "camera_pose",
     "circle_configurations",
     "circle_points",
+    "colour_mask",
     "condition_number",
     "coriolis_matrix",
+    "detect",
     "forward_dynamics",
     "frames",
     "gravity_torques",
@@ -48,9 +54,12 @@ __all__ = [
     "pitch",
     "plan",
     "potential_energy",
+    "project",
     "quintic",
     "quintic_trajectory",
     "reachable",
+    "render_checkerboard",
+    "render_scene",
     "rnea",
     "singular_values",
     "static_torques",
@@ -320,3 +329,44 @@ class Arm:
     def close(self) -> None: ...
     def __enter__(self) -> Arm: ...
     def __exit__(self, *_args: object) -> bool: ...
+
+# ---- vision on numpy images (H, W, 3) uint8
+class VisionError(ArmError): ...
+
+_U8Image = npt.NDArray[np.uint8]
+
+def c270_intrinsics() -> dict[str, object]: ...
+def detect(
+    image: _U8Image, *, params: Literal["red", "report"] = "red", format: Literal["bgr", "rgb"] = "bgr"
+) -> dict[str, npt.NDArray[np.generic]]: ...
+def colour_mask(
+    image: _U8Image, *, params: Literal["red", "report"] = "red", format: Literal["bgr", "rgb"] = "bgr"
+) -> _U8Image: ...
+def back_project(
+    pixels: _ArrayLike, camera: _ArrayLike, *, plane_z: float = 0.0, intrinsics: Optional[dict[str, object]] = None
+) -> _FloatArray: ...
+def project(
+    points: _ArrayLike, camera: _ArrayLike, *, intrinsics: Optional[dict[str, object]] = None
+) -> _FloatArray: ...
+def render_scene(
+    camera: _ArrayLike,
+    *,
+    seed: int = 0,
+    n_candies: int = 18,
+    noise_sigma: float = 3.0,
+    table_z: float = 0.0,
+    intrinsics: Optional[dict[str, object]] = None,
+) -> tuple[_U8Image, list[tuple[str, _FloatArray]]]: ...
+def render_checkerboard(
+    board_in_camera: _ArrayLike,
+    *,
+    cols: int = 9,
+    rows: int = 6,
+    square_m: float = 0.025,
+    noise_sigma: float = 2.0,
+    seed: int = 0,
+    intrinsics: Optional[dict[str, object]] = None,
+) -> _U8Image: ...
+def calibrate(
+    images: list[_U8Image], *, cols: int = 9, rows: int = 6, square_m: float = 0.025
+) -> dict[str, object]: ...

@@ -1,0 +1,78 @@
+"""Vision bindings on synthetic scenes with known ground truth."""
+
+import math
+
+import numpy as np
+import pytest
+
+import armcore as ac
+
+
+@pytest.fixture(scope="module")
+def view():
+    # Stylus straight down over the probe area; the camera sits beside it.
+    q = ac.ik_branch([0.12, 0.0, 0.10], -math.pi / 2)
+    return ac.camera_optical_pose(q)
+
+
+def test_detect_and_back_project_find_the_red_candies(view):
+    for seed in (1, 2, 3):
+        img, candies = ac.render_scene(view, seed=seed)
+        assert img.shape == (960, 1280, 3) and img.dtype == np.uint8
+        reds = np.array([c for name, c in candies if name == "red"])
+        # Only the red candies that are in the image can be found.
+        px = ac.project(reds, view)
+        visible = reds[(px[:, 0] > 20) & (px[:, 0] < 1260) & (px[:, 1] > 20) & (px[:, 1] < 940)]
+        det = ac.detect(img)
+        assert det["centroid"].shape[1] == 2 and det["bbox"].dtype == np.int64
+        found = ac.back_project(det["centroid"], view, plane_z=float(reds[0, 2]))
+        assert len(found) == len(visible), f"seed {seed}"
+        for p in visible:
+            # Within 2 mm of the ground truth on the table.
+            assert np.min(np.linalg.norm(found - p, axis=1)) < 2e-3
+
+
+def test_project_and_back_project_are_inverse(view):
+    pts = np.array([[0.15, 0.01, 0.0], [0.12, -0.02, 0.0]])
+    px = ac.project(pts, view)
+    np.testing.assert_allclose(ac.back_project(px, view, plane_z=0.0), pts, atol=1e-9)
+    one = ac.back_project(px[0], view)
+    assert one.shape == (3,)
+
+
+def test_colour_mask_and_rgb_input(view):
+    img, _ = ac.render_scene(view, seed=4)
+    mask = ac.colour_mask(img)
+    assert mask.shape == img.shape[:2] and mask.dtype == np.uint8 and mask.max() == 255
+    rgb = np.ascontiguousarray(img[:, :, ::-1])
+    np.testing.assert_array_equal(ac.detect(rgb, format="rgb")["centroid"], ac.detect(img)["centroid"])
+
+
+def test_calibrate_recovers_the_intrinsics():
+    k = ac.c270_intrinsics()
+    images = []
+    for i, (ax, ay) in enumerate([(0.0, 0.0), (0.3, 0.0), (-0.3, 0.1), (0.0, 0.35), (0.2, -0.3), (-0.2, -0.2)]):
+        r = np.array([[1, 0, 0], [0, math.cos(ax), -math.sin(ax)], [0, math.sin(ax), math.cos(ax)]]) @ \
+            np.array([[math.cos(ay), 0, math.sin(ay)], [0, 1, 0], [-math.sin(ay), 0, math.cos(ay)]])
+        t = np.eye(4)
+        t[:3, :3] = r
+        t[:3, 3] = [-0.1, -0.06, 0.45]
+        images.append(ac.render_checkerboard(t, seed=i))
+    cal = ac.calibrate(images)
+    assert len(cal["used"]) >= 4
+    assert cal["rms_reprojection_px"] < 1.0
+    assert abs(cal["fx"] - k["fx"]) / k["fx"] < 0.02 and abs(cal["fy"] - k["fy"]) / k["fy"] < 0.02
+
+
+def test_bad_images_and_arguments(view):
+    with pytest.raises(ValueError, match="^image: "):
+        ac.detect(np.zeros((10, 10), dtype=np.uint8))
+    with pytest.raises(ValueError, match="^image: "):
+        ac.detect(np.zeros((10, 10, 3), dtype=np.float64))
+    with pytest.raises(ValueError, match="^params: "):
+        ac.detect(np.zeros((10, 10, 3), dtype=np.uint8), params="blue")
+    with pytest.raises(ValueError, match="^camera: "):
+        ac.back_project([[1.0, 2.0]], np.ones((4, 4)))
+    with pytest.raises(ValueError, match="^intrinsics: "):
+        ac.back_project([[1.0, 2.0]], view, intrinsics={"f": 3})
+    assert issubclass(ac.VisionError, ac.ArmError)
