@@ -16,13 +16,12 @@ use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
 use crate::error::{Error, check_finite};
 use crate::fk::{Kinematics, forward};
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
-use crate::jacobian::{Jacobian, condition_from, inverse_velocity, jacobian_stylus};
+use crate::jacobian::{Jacobian, condition_from, jacobian_stylus};
 use crate::math::sqrt;
 use crate::model::{ArmModel, Joints};
 use crate::rnea::rnea;
 use crate::trajectory::{
-    CubicSpline, JointState, QuinticTrajectory, SplineEnds, State, TipKnot, inverse_acceleration,
-    joint_knots,
+    CubicSpline, JointState, QuinticTrajectory, SplineEnds, State, TaskSolver, TipKnot, joint_knots,
 };
 
 /// How the joint trajectory passes between the knots.
@@ -541,7 +540,7 @@ pub fn plan<const K: usize, const S: usize>(
             }
             // dq/dphi at the ends: the joint rates for the unit-rate tangent.
             let slope = |q: &Joints, phi: f64| {
-                inverse_velocity(model, &forward(model, q), &circle.tangent(phi), 0.0)
+                TaskSolver::new(model, &forward(model, q))?.solve(&circle.tangent(phi), 0.0)
             };
             let ends = SplineEnds::Clamped {
                 start: slope(&pts[0], 0.0).map_err(|e| e.at(0))?,
@@ -673,8 +672,9 @@ fn task_space_state(
     };
     let q = sol.valid()?;
     let kin = forward(model, &q);
-    let qd = inverse_velocity(model, &kin, &tip.qd, 0.0)?;
-    let qdd = inverse_acceleration(model, &kin, &qd, &tip.qdd, 0.0)?;
+    let solver = TaskSolver::new(model, &kin)?;
+    let qd = solver.solve(&tip.qd, 0.0)?;
+    let qdd = solver.acceleration(model, &kin, &qd, &tip.qdd, 0.0)?;
     Ok((State { q, qd, qdd }, kin))
 }
 

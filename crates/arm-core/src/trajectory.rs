@@ -15,12 +15,12 @@
 //! assert!((mid.q[0] - 0.5).abs() < 1e-15); // symmetric rest-to-rest move
 //! ```
 
-use nalgebra::{SVector, Vector3};
+use nalgebra::{Matrix4, SVector, Vector3, Vector4};
 
 use crate::error::{Error, check_finite};
 use crate::fk::forward;
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
-use crate::jacobian::inverse_velocity;
+use crate::jacobian::{SINGULAR_RCOND, task_jacobian};
 use crate::model::{ArmModel, Joints};
 
 /// Position, velocity and acceleration of a `D`-dimensional trajectory at one instant
@@ -392,8 +392,9 @@ pub fn joint_knots(
         .map_err(|e| e.at(k))?;
         let q = sol.valid().map_err(|e| e.at(k))?;
         let kin = forward(model, &q);
-        let qd =
-            inverse_velocity(model, &kin, &knot.velocity, knot.pitch_rate).map_err(|e| e.at(k))?;
+        let qd = TaskSolver::new(model, &kin)
+            .and_then(|t| t.solve(&knot.velocity, knot.pitch_rate))
+            .map_err(|e| e.at(k))?;
         *slot = JointState {
             q,
             qd,
@@ -418,8 +419,7 @@ pub fn inverse_acceleration(
     check_finite(qd.as_slice(), "joint velocities")?;
     check_finite(a.as_slice(), "tip acceleration")?;
     check_finite(&[pitch_acc], "pitch acceleration")?;
-    let (bias, pitch_bias) = task_bias(model, kin, qd);
-    inverse_velocity(model, kin, &(a - bias), pitch_acc - pitch_bias)
+    TaskSolver::new(model, kin)?.acceleration(model, kin, qd, a, pitch_acc)
 }
 
 /// The velocity-product terms `T'(q, q') q'` of the task: tip acceleration (m/s^2) and
@@ -460,4 +460,55 @@ pub fn task_bias(
     }
     let pitch = zd[1].dot(&w) + z[1].dot(&w_dot_sum);
     (acc, pitch)
+}
+
+/// The task Jacobian of one configuration, inverted once for several right-hand sides
+/// (joint rates, then accelerations). A (near-)singular Jacobian is refused: the
+/// reciprocal condition number in the 1-norm, `1 / (|T|_1 |T^-1|_1)`, must exceed
+/// [`SINGULAR_RCOND`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskSolver {
+    inverse: Matrix4<f64>,
+}
+
+fn norm1(m: &Matrix4<f64>) -> f64 {
+    (0..4)
+        .map(|c| m.column(c).iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+}
+
+impl TaskSolver {
+    /// Invert the task Jacobian of [`crate::jacobian::task_jacobian`] at `kin`.
+    pub fn new(model: &ArmModel, kin: &crate::fk::Kinematics) -> Result<Self, Error> {
+        let t = task_jacobian(model, kin);
+        check_finite(t.as_slice(), "Jacobian")?;
+        let inverse = t.try_inverse().ok_or(Error::Singular { rcond: 0.0 })?;
+        let rcond = 1.0 / (norm1(&t) * norm1(&inverse));
+        if rcond.is_nan() || rcond <= SINGULAR_RCOND {
+            return Err(Error::Singular { rcond });
+        }
+        Ok(TaskSolver { inverse })
+    }
+
+    /// Joint rates (rad/s) for the tip velocity `v` (m/s) and the pitch rate (rad/s).
+    pub fn solve(&self, v: &Vector3<f64>, pitch_rate: f64) -> Result<Joints, Error> {
+        check_finite(v.as_slice(), "tip velocity")?;
+        check_finite(&[pitch_rate], "pitch rate")?;
+        Ok(self.inverse * Vector4::new(v.x, v.y, v.z, pitch_rate))
+    }
+
+    /// Joint accelerations (rad/s^2) for the tip acceleration `a` (m/s^2) and the pitch
+    /// acceleration (rad/s^2) when moving with `qd` (see [`inverse_acceleration`]).
+    pub fn acceleration(
+        &self,
+        model: &ArmModel,
+        kin: &crate::fk::Kinematics,
+        qd: &Joints,
+        a: &Vector3<f64>,
+        pitch_acc: f64,
+    ) -> Result<Joints, Error> {
+        check_finite(qd.as_slice(), "joint velocities")?;
+        let (bias, pitch_bias) = task_bias(model, kin, qd);
+        self.solve(&(a - bias), pitch_acc - pitch_bias)
+    }
 }

@@ -342,3 +342,47 @@ fn trajectories_do_not_allocate() {
     });
     assert_eq!(n, 0);
 }
+
+#[test]
+fn task_solver_agrees_with_inverse_velocity_and_refuses_singularities() {
+    use arm_core::jacobian::inverse_velocity;
+    use arm_core::trajectory::TaskSolver;
+    let m = ArmModel::dtu();
+    let mut r = rng(204);
+    for _ in 0..200 {
+        let q = Joints::new(
+            r.random_range(-1.0..1.0),
+            r.random_range(0.8..2.0),
+            r.random_range(-2.0..-0.3),
+            r.random_range(-1.0..1.0),
+        );
+        let kin = forward(&m, &q);
+        let v = Vector3::new(
+            r.random_range(-0.05..0.05),
+            r.random_range(-0.05..0.05),
+            r.random_range(-0.05..0.05),
+        );
+        let w = r.random_range(-0.5..0.5);
+        let a = TaskSolver::new(&m, &kin).unwrap().solve(&v, w).unwrap();
+        let b = inverse_velocity(&m, &kin, &v, w).unwrap();
+        assert!(
+            close(&a, &b, 1e-10 * (1.0 + b.abs().max())),
+            "{a:?} vs {b:?}"
+        );
+    }
+    // elbow straight: tip position and pitch no longer fix the joint rates
+    let straight = forward(&m, &Joints::new(0.3, 0.5, 0.0, 0.2));
+    assert!(matches!(
+        TaskSolver::new(&m, &straight),
+        Err(Error::Singular { .. })
+    ));
+    assert!(matches!(
+        inverse_acceleration(&m, &straight, &Joints::zeros(), &Vector3::zeros(), 0.0),
+        Err(Error::Singular { .. })
+    ));
+    let ok = TaskSolver::new(&m, &forward(&m, &Joints::new(0.0, 1.4, -1.5, 0.1))).unwrap();
+    assert!(matches!(
+        ok.solve(&Vector3::new(f64::NAN, 0.0, 0.0), 0.0),
+        Err(Error::NonFinite { .. })
+    ));
+}
