@@ -118,6 +118,9 @@ pub struct SceneConfig {
     /// Brightness change across 10 cm of table along a random direction, fraction
     /// (0 = even light; 0.5 = one side half as bright as the other).
     pub light_gradient: f64,
+    /// Overall brightness (1 = a well-exposed table; 0.4 = a dim room; 1.3 = over-exposed,
+    /// clipping the brightest channel).
+    pub exposure: f64,
     /// Strength of the specular highlight (0 = matte).
     pub specular: f64,
     /// Whether candies cast shadows on the table.
@@ -155,6 +158,7 @@ impl SceneConfig {
             min_gap_m: 0.001,
             margin_px: 40.0,
             light_gradient: 0.3,
+            exposure: 1.0,
             specular: 0.5,
             shadows: true,
             noise_sigma: 3.0,
@@ -172,6 +176,7 @@ impl SceneConfig {
             ("min_gap_m", self.min_gap_m),
             ("margin_px", self.margin_px),
             ("light_gradient", self.light_gradient),
+            ("exposure", self.exposure),
             ("specular", self.specular),
             ("noise_sigma", self.noise_sigma),
             ("blur_sigma_px", self.blur_sigma_px),
@@ -204,6 +209,7 @@ impl SceneConfig {
             ("min_gap_m", self.min_gap_m),
             ("margin_px", self.margin_px),
             ("light_gradient", self.light_gradient),
+            ("exposure", self.exposure),
             ("specular", self.specular),
             ("noise_sigma", self.noise_sigma),
             ("blur_sigma_px", self.blur_sigma_px),
@@ -493,7 +499,7 @@ fn draw(cfg: &SceneConfig, candies: &[Candy], rng: &mut StdRng) -> Result<Image>
         // BGR, 0..255.
         for ch in 0..3 {
             #[allow(clippy::cast_possible_truncation, reason = "pixel values")]
-            let v = (rgb[2 - ch] * shade * 255.0) as f32;
+            let v = (rgb[2 - ch] * shade * cfg.exposure * 255.0) as f32;
             buf[i * 3 + ch] = v;
         }
     }

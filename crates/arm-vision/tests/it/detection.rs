@@ -342,3 +342,29 @@ fn coarse_to_fine_equals_the_whole_frame() {
         assert_eq!(detect(&v, &fast).unwrap(), detect(&v, &full).unwrap());
     }
 }
+
+#[test]
+fn dim_and_bright_rooms_keep_working() {
+    for (k, exposure) in [0.4, 0.6, 1.3].into_iter().enumerate() {
+        for seed in 0..3 {
+            let seed = 600 + 10 * k as u64 + seed;
+            let mut cfg = SceneConfig::new(seed, typical_pose(seed));
+            cfg.exposure = exposure;
+            cfg.margin_px = 80.0;
+            let scene = render_scene(&cfg).unwrap();
+            let blobs = detect(&scene.image.view().unwrap(), &DetectorParams::default()).unwrap();
+            let s = score(
+                &cfg.intrinsics,
+                &cfg.camera,
+                cfg.table_z,
+                &scene.candies,
+                &blobs,
+            );
+            assert_eq!(
+                (s.found, s.false_positives),
+                (s.reds, 0),
+                "exposure {exposure} seed {seed}: {s:?}"
+            );
+        }
+    }
+}

@@ -13,6 +13,10 @@ fn run(seeds: std::ops::Range<u64>) -> Score {
         cfg.margin_px = 80.0;
         cfg.touching_red_pairs = usize::from(seed % 4 == 0);
         cfg.blur_sigma_px = if seed % 3 == 0 { 1.0 } else { 0.0 };
+        // Every fifth camera has lens distortion (drawn and undone with the same model).
+        if seed % 5 == 0 {
+            cfg.intrinsics.distortion = [-0.08, 0.05, 0.0005, -0.0005, 0.0];
+        }
         let scene = render_scene(&cfg).unwrap();
         let blobs = detect(&scene.image.view().unwrap(), &DetectorParams::default()).unwrap();
         let sc = score(
