@@ -11,6 +11,17 @@
 //!
 //! OpenCV stays inside: the API takes [`image::ImageView`] (bytes, width, height, stride)
 //! and returns [`image::Image`], poses are [`arm_core::Pose`] (nalgebra), metres.
+//!
+//! Entry points for the app and the Python bindings (plain types in and out):
+//! - [`detect::detect`]`(&ImageView, &DetectorParams) -> Vec<Blob>` (and
+//!   [`detect::detect_debug`] with an annotated image, [`detect::colour_mask`]);
+//! - [`camera::pixels_to_plane`]`(&Intrinsics, &Pose, &[Point2], plane_z) -> Vec<Point3>`
+//!   with the camera pose `arm_core::forward(&m, &q).camera_optical(&m)`, and
+//!   [`camera::triangulate`] for several views;
+//! - [`scene::render_scene`]`(&SceneConfig) -> Scene { image, candies }` and
+//!   [`scene::render_checkerboard`];
+//! - [`calib::calibrate`]`(&[ImageView], &Checkerboard) -> Calibration`, then
+//!   [`Intrinsics::save`] / [`Intrinsics::load`] (TOML or JSON).
 #![warn(missing_docs)]
 
 pub mod calib;

@@ -222,6 +222,15 @@ impl SceneConfig {
                 });
             }
         }
+        check_render_size(&self.intrinsics)?;
+        let n = self.candies.as_ref().map_or(self.n_candies, Vec::len);
+        if n > 10_000 || self.required.len() > 10_000 || self.touching_red_pairs > 5_000 {
+            return Err(Error::InvalidParameter {
+                what: "candy count",
+                value: format!("{n}"),
+                hint: "draw at most 10000 candies",
+            });
+        }
         if self.camera.translation.vector.z <= self.table_z + self.candy_height_m {
             return Err(Error::InvalidParameter {
                 what: "camera height",
@@ -231,6 +240,18 @@ impl SceneConfig {
         }
         Ok(())
     }
+}
+
+/// The renderer draws frames of at most 4096 x 4096 px (it holds a ray per pixel).
+fn check_render_size(intr: &Intrinsics) -> Result<()> {
+    if intr.width > 4096 || intr.height > 4096 {
+        return Err(Error::InvalidParameter {
+            what: "rendered image size",
+            value: format!("{}x{}", intr.width, intr.height),
+            hint: "the renderer draws at most 4096x4096 px",
+        });
+    }
+    Ok(())
 }
 
 /// A rendered scene: the image (BGR) and what is in it.
@@ -598,6 +619,7 @@ pub fn render_checkerboard(
     seed: u64,
 ) -> Result<Image> {
     intr.validate()?;
+    check_render_size(intr)?;
     finite("square_m", board.square_m)?;
     finite("noise_sigma", noise_sigma)?;
     if board.cols < 2 || board.rows < 2 || board.square_m <= 0.0 || noise_sigma < 0.0 {

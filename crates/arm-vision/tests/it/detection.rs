@@ -302,6 +302,18 @@ fn renderer_rejects_bad_settings() {
         render_scene(&cfg),
         Err(Error::InvalidParameter { .. })
     ));
+    let mut cfg = SceneConfig::new(1, straight_down());
+    cfg.intrinsics.width = 20_000;
+    assert!(matches!(
+        render_scene(&cfg),
+        Err(Error::InvalidParameter { .. })
+    ));
+    let mut cfg = SceneConfig::new(1, straight_down());
+    cfg.n_candies = 1_000_000;
+    assert!(matches!(
+        render_scene(&cfg),
+        Err(Error::InvalidParameter { .. })
+    ));
     let below = look_at(
         Point3::new(0.15, 0.0, -0.1),
         Point3::new(0.15, 0.0, -0.3),
@@ -366,5 +378,21 @@ fn dim_and_bright_rooms_keep_working() {
                 "exposure {exposure} seed {seed}: {s:?}"
             );
         }
+    }
+}
+
+#[test]
+fn random_bytes_never_panic() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(77);
+    for (w, h) in [(1, 1), (3, 200), (640, 480), (97, 61)] {
+        let data: Vec<u8> = (0..w * h * 3).map(|_| rng.random()).collect();
+        let v = ImageView::new(&data, w, h, w * 3, PixelFormat::Bgr).unwrap();
+        let blobs = detect(&v, &DetectorParams::default()).unwrap();
+        for b in blobs {
+            assert!(b.centroid_px.x.is_finite() && b.centroid_px.y.is_finite());
+        }
+        let (_, dbg) = detect_debug(&v, &DetectorParams::default()).unwrap();
+        assert_eq!((dbg.width, dbg.height), (w, h));
     }
 }
