@@ -124,7 +124,11 @@ pub fn drive(
     let dt = 1.0 / MOVE_RATE_HZ;
     let wall0 = std::time::Instant::now();
     let mut last = None;
+    let stop = crate::tasks::run_circle::interrupt_flag();
     for (t, s) in &mv.samples {
+        if stop.load(std::sync::atomic::Ordering::SeqCst) {
+            bail!("stopped by Ctrl-C at t = {t:.2} s; the arm holds its position");
+        }
         if realtime {
             let due = wall0 + std::time::Duration::from_secs_f64(*t);
             let now = std::time::Instant::now();

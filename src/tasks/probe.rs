@@ -378,6 +378,8 @@ struct Runner<'a> {
     wall0: std::time::Instant,
     /// The last goal sent (moves start from it, so the goals are continuous).
     q: Joints,
+    /// Set by Ctrl-C.
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Runner<'_> {
@@ -386,6 +388,12 @@ impl Runner<'_> {
     }
 
     fn cycle(&mut self, q: &Joints, qd: &Joints) -> Result<JointSample> {
+        if self.stop.load(std::sync::atomic::Ordering::SeqCst) {
+            anyhow::bail!(
+                "stopped by Ctrl-C at t = {:.2} s; the arm holds its position",
+                self.t
+            );
+        }
         let dt = 1.0 / MOVE_RATE_HZ;
         if self.realtime {
             let due = self.wall0 + std::time::Duration::from_secs_f64(self.t);
@@ -511,6 +519,7 @@ pub fn run_probe(
         realtime,
         wall0: std::time::Instant::now(),
         q: q0,
+        stop: crate::tasks::run_circle::interrupt_flag(),
     };
     let params = DetectorParams::red();
     let mut detections: Vec<(usize, Point3<f64>, Point2<f64>, f64)> = Vec::new();
