@@ -52,6 +52,17 @@ fn fifteen_views_recover_the_intrinsics_within_one_percent() {
         cal.used.len()
     );
     let c = cal.intrinsics;
+    eprintln!(
+        "calibration from {} views: fx {:.2} fy {:.2} cx {:.2} cy {:.2} k1 {:.4} k2 {:.4}, rms {:.3} px",
+        cal.used.len(),
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        c.distortion[0],
+        c.distortion[1],
+        cal.rms_reprojection_px
+    );
     for (name, got, want) in [
         ("fx", c.fx, truth.fx),
         ("fy", c.fy, truth.fy),
