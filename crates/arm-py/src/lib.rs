@@ -14,6 +14,7 @@ mod hw;
 mod kin;
 mod model;
 mod plan;
+mod tasks;
 mod vision;
 
 use pyo3::prelude::*;
@@ -29,5 +30,6 @@ fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
     plan::register(m)?;
     hw::register(m)?;
     vision::register(m)?;
+    tasks::register(m)?;
     Ok(())
 }

@@ -17,6 +17,7 @@ __all__ = [
     "CirclePlan",
     "IkSolution",
     "JointLimitError",
+    "ModelFileError",
     "NumericalError",
     "ServoError",
     "SingularError",
@@ -49,8 +50,10 @@ __all__ = [
     "jacobian_point",
     "jacobian_stylus",
     "kinetic_energy",
+    "load_model_file",
     "manipulability",
     "mass_matrix",
+    "model_file_text",
     "pitch",
     "plan",
     "potential_energy",
@@ -61,6 +64,8 @@ __all__ = [
     "render_checkerboard",
     "render_scene",
     "rnea",
+    "run_circle",
+    "run_probe",
     "singular_values",
     "static_torques",
     "static_torques_tip_force",
@@ -370,3 +375,26 @@ def render_checkerboard(
 def calibrate(
     images: list[_U8Image], *, cols: int = 9, rows: int = 6, square_m: float = 0.025
 ) -> dict[str, object]: ...
+
+# ---- the tasks and model files
+class ModelFileError(ArmError): ...
+
+def run_circle(
+    *,
+    record: Optional[str] = None,
+    port: Optional[str] = None,
+    calibration: Optional[str] = None,
+    protocol: int = 1,
+    model: Optional[ArmModel] = None,
+) -> dict[str, object]: ...
+def run_probe(
+    *,
+    seed: int = 11,
+    candies: int = 20,
+    port: Optional[str] = None,
+    calibration: Optional[str] = None,
+    protocol: int = 1,
+    model: Optional[ArmModel] = None,
+) -> dict[str, object]: ...
+def load_model_file(path: Optional[str] = None) -> ArmModel: ...
+def model_file_text(model: Optional[ArmModel] = None, *, name: Optional[str] = None) -> str: ...

@@ -1,0 +1,37 @@
+"""The app's tasks through armcore: circle (recorded) and probe on the simulated arm."""
+
+import numpy as np
+import pytest
+
+import armcore as ac
+
+
+def test_run_circle_records_and_tracks_the_circle(tmp_path):
+    out = tmp_path / "circle.mcap"
+    r = ac.run_circle(record=str(out))
+    assert r["cycles"] == r["planned_cycles"] > 100 and not r["interrupted"]
+    assert r["trajectory_time_s"] == pytest.approx(8.0, abs=0.1)
+    # Problem 7: the 5-knot quintic path misses the circle by a few mm at most.
+    assert 0.5 < r["max_circle_error_mm"] < 6.0
+    assert r["max_joint_error_rad"].shape == (4,)
+    assert out.exists() and out.stat().st_size > 10_000
+    assert out.read_bytes()[:8] == b"\x89MCAP0\r\n"  # the MCAP magic
+
+
+def test_run_probe_touches_the_red_candies():
+    r = ac.run_probe(seed=11)
+    assert r["reds"] >= 1 and len(r["hits"]) == r["touches"].shape[0]
+    assert r["located"].shape[1] == 3
+    assert all(r["hits"]) and r["wrong"] == 0 and r["missed"].shape == (0, 3)
+    assert r["max_error_mm"] < 5.5  # inside a Smartie's radius
+    np.testing.assert_allclose(r["touch_tips"][:, :2], r["touches"][:, :2], atol=5.5e-3)
+
+
+def test_model_file_roundtrip(tmp_path):
+    p = tmp_path / "arm.toml"
+    p.write_text(ac.model_file_text(ac.ArmModel.dtu(2e-5), name="light"))
+    assert ac.load_model_file(str(p)) == ac.ArmModel.dtu(2e-5)
+    assert ac.load_model_file(None) == ac.ArmModel.dtu()
+    p.write_text("[[joint]]\nd_mm = 'x'\n")
+    with pytest.raises(ac.ModelFileError):
+        ac.load_model_file(str(p))
