@@ -101,9 +101,7 @@ fn joints(values: &[f64], unit: &AngleUnit) -> Result<Joints> {
     if let Some(v) = values.iter().find(|v| !v.is_finite()) {
         bail!("joint angle {v} is not a finite number");
     }
-    Ok(Joints::from_iterator(
-        values.iter().map(|&v| unit.parse(v)),
-    ))
+    Ok(Joints::from_iterator(values.iter().map(|&v| unit.parse(v))))
 }
 
 /// A pose as a 4x4 homogeneous matrix, rows, translation in mm.

@@ -32,7 +32,7 @@ fn circle_json_has_the_37_configurations_of_problem_3() {
 
 #[test]
 fn circle_table_is_printed_for_people() {
-    let out = arm_cli(&["circle"]);
+    let out = arm_cli(&["circle", "--no-run"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("Problem 3"));
