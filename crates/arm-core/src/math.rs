@@ -39,28 +39,56 @@ pub fn sin_cos_exact(x: f64) -> (f64, f64) {
 #[inline]
 #[must_use]
 pub fn atan2(y: f64, x: f64) -> f64 {
-    libm::atan2(y, x)
+    #[cfg(feature = "std")]
+    {
+        y.atan2(x)
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::atan2(y, x)
+    }
 }
 
 /// Square root.
 #[inline]
 #[must_use]
 pub fn sqrt(x: f64) -> f64 {
-    libm::sqrt(x)
+    #[cfg(feature = "std")]
+    {
+        x.sqrt()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::sqrt(x)
+    }
 }
 
 /// `sqrt(x^2 + y^2)` without undue overflow.
 #[inline]
 #[must_use]
 pub fn hypot(x: f64, y: f64) -> f64 {
-    libm::hypot(x, y)
+    #[cfg(feature = "std")]
+    {
+        x.hypot(y)
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::hypot(x, y)
+    }
 }
 
 /// Arc sine.
 #[inline]
 #[must_use]
 pub fn asin(x: f64) -> f64 {
-    libm::asin(x)
+    #[cfg(feature = "std")]
+    {
+        x.asin()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::asin(x)
+    }
 }
 
 /// Wrap an angle to the interval (-pi, pi].
