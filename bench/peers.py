@@ -131,7 +131,9 @@ def main() -> None:
             pin.framesForwardKinematics(pmodel, pdata, x)
             m = pdata.oMf[tip]
             r = m.rotation[:, 0]
-            err = np.r_[m.translation - target, np.arctan2(r[2], np.hypot(r[0], r[1])) - pitch]
+            # Pitch in the arm's vertical plane (as armcore.pitch), error wrapped to [-pi, pi).
+            ph = np.arctan2(r[2], r[0] * np.cos(x[0]) + r[1] * np.sin(x[0]))
+            err = np.r_[m.translation - target, (ph - pitch + np.pi) % (2 * np.pi) - np.pi]
             if np.linalg.norm(err) < 1e-12:
                 break
             j6 = pin.computeFrameJacobian(pmodel, pdata, x, tip, pin.LOCAL_WORLD_ALIGNED)
@@ -163,7 +165,7 @@ def main() -> None:
         ok = []
         for who, sol in (("armcore", ac_ik()), ("pin", pin_ik()), ("rtb", rtb_ik())):
             e_pos = float(np.linalg.norm(ac.tip_position(sol) - target))
-            e_pitch = abs(float(ac.pitch(sol)) - pitch)
+            e_pitch = abs((float(ac.pitch(sol)) - pitch + np.pi) % (2 * np.pi) - np.pi)
             ok.append(e_pos < 1e-8 and e_pitch < 1e-8)
             if not ok[-1]:
                 print(f"IK {who}: position error {e_pos:.2e} m, pitch error {e_pitch:.2e} rad", file=sys.stderr)
@@ -203,6 +205,8 @@ def main() -> None:
     qs = rng.uniform(lo, hi, size=(args.batch, 4))
     ac.stylus_pose(qs[:1000])
     t_ac = batch_s(lambda: ac.stylus_pose(qs))
+    buf = np.empty((args.batch, 4, 4))
+    t_ac_out = batch_s(lambda: ac.stylus_pose(qs, out=buf))
     nb = args.peer_batch
     qb = qs[:nb]
 
@@ -214,14 +218,14 @@ def main() -> None:
     t_pin = batch_s(pin_batch) * args.batch / nb
     t_rtb = batch_s(lambda: robot.fkine(qb), repeat=2) * args.batch / nb
     batch_agree = bool(np.allclose(ac.stylus_pose(qb[:50]), np.array([pin_fk_tip(x) for x in qb[:50]]), atol=1e-9))
-    print(f"batch FK {args.batch}: armcore {t_ac * 1e3:.1f} ms, pin loop {t_pin * 1e3:.0f} ms, rtb {t_rtb * 1e3:.0f} ms")
+    print(f"batch FK {args.batch}: armcore {t_ac * 1e3:.1f} ms (out=: {t_ac_out * 1e3:.1f} ms), pin loop {t_pin * 1e3:.0f} ms, rtb {t_rtb * 1e3:.0f} ms")
 
-    write_table(args.out, results, (t_ac, t_pin, t_rtb, batch_agree), args.batch, nb, ac.__version__,
+    write_table(args.out, results, (t_ac, t_ac_out, t_pin, t_rtb, batch_agree), args.batch, nb, ac.__version__,
                 pin.__version__, rtb.__version__)
 
 
 def write_table(path: str, results, batch, n: int, nb: int, v_ac: str, v_pin: str, v_rtb: str) -> None:
-    t_ac, t_pin, t_rtb, agree_b = batch
+    t_ac, t_ac_out, t_pin, t_rtb, agree_b = batch
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
         "# armcore vs Pinocchio vs Robotics Toolbox (Python, one process)",
@@ -239,7 +243,8 @@ def write_table(path: str, results, batch, n: int, nb: int, v_ac: str, v_pin: st
     lines += [
         "",
         f"Batch FK of {n:,} configurations (tip pose, 4x4 each): armcore {t_ac * 1e3:.1f} ms (one call, "
-        f"GIL released, all cores); Pinocchio {t_pin * 1e3:.0f} ms and RTB {t_rtb * 1e3:.0f} ms "
+        f"GIL released, all cores; {t_ac_out * 1e3:.1f} ms writing into a reused `out=` array, no "
+        f"allocation or page faults); load average at the end {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; Pinocchio {t_pin * 1e3:.0f} ms and RTB {t_rtb * 1e3:.0f} ms "
         f"(a Python loop / `fkine` on {nb:,} configurations, scaled); ratios "
         f"{t_pin / t_ac:.0f}x and {t_rtb / t_ac:.0f}x; agree: {'yes' if agree_b else 'NO'}.",
         "",

@@ -7,7 +7,9 @@ use arm_core::rnea as core_rnea;
 use arm_core::{ArmModel, Joints, forward};
 use pyo3::prelude::*;
 
-use crate::convert::{View, map_rows, new_array, out_shape, rows, rows_for, small_array};
+use crate::convert::{
+    View, map_rows, new_array, out_shape, rows, rows_for, single_row, small_array,
+};
 use crate::errors::{bad_arg, to_py};
 use crate::model::{PyArmModel, model_or_dtu};
 
@@ -26,6 +28,30 @@ fn per_state<'py, const K: usize>(
     inner: &[usize],
     f: impl Fn(&Joints, &[Joints; K], &mut [f64]) -> Result<(), arm_core::Error> + Sync,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let width: usize = inner.iter().product();
+    // Fast path: every argument one (4,) array or list, no batch.
+    if let Some(q1) = single_row::<4>(q, "q") {
+        let q1 = Joints::from(q1?);
+        let mut e = [Joints::zeros(); K];
+        let mut all = true;
+        for (slot, (obj, name)) in e.iter_mut().zip(extra.iter()) {
+            match single_row::<4>(obj, name) {
+                Some(v) => *slot = Joints::from(v?),
+                None => {
+                    all = false;
+                    break;
+                }
+            }
+        }
+        if all {
+            let mut buf = [0.0f64; 16];
+            f(&q1, &e, &mut buf[..width]).map_err(|e| to_py(py, e, None))?;
+            if inner.is_empty() {
+                return Ok(pyo3::types::PyFloat::new(py, buf[0]).into_any());
+            }
+            return small_array(py, inner, &buf[..width]);
+        }
+    }
     let qr = rows::<4>(q, "q")?;
     let mut ex = Vec::with_capacity(K);
     for (obj, name) in extra {
@@ -33,7 +59,6 @@ fn per_state<'py, const K: usize>(
     }
     let views: Vec<View<'_>> = ex.iter().map(|r| r.view()).collect();
     let qv = qr.view();
-    let width: usize = inner.iter().product();
     let run = |i: usize, o: &mut [f64]| {
         let e: [Joints; K] = core::array::from_fn(|k| j(&views[k], i));
         f(&j(&qv, i), &e, o)
