@@ -1,6 +1,7 @@
 //! numpy in, numpy out: argument checking, batch loops without the GIL, output arrays.
 
 use std::borrow::Cow;
+use std::mem::MaybeUninit;
 
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
@@ -324,9 +325,56 @@ pub fn map_rows<E: Send>(
     width: usize,
     f: impl Fn(usize, &mut [f64]) -> Result<(), E> + Sync,
 ) -> Result<Vec<f64>, (usize, E)> {
-    let mut out = vec![0.0; n * width];
-    map_rows_into(&mut out, width, f)?;
-    Ok(out)
+    let len = n * width;
+    let mut v: Vec<f64> = Vec::with_capacity(len);
+    advise_huge_pages(&mut v, len);
+    // Each thread zeroes its own part of the fresh buffer (page faults and all) and then
+    // writes its rows, so the memory is touched once, in parallel.
+    let res = par_rows(&mut v.spare_capacity_mut()[..len], width, zeroed, &f);
+    // SAFETY: `par_rows` ran `init` over every chunk of the `len` spare elements before
+    // any row (including when a row failed), so all of them are initialised.
+    unsafe { v.set_len(len) };
+    res.map(|()| v)
+}
+
+/// Initialise a chunk of a fresh buffer with zeros and view it as values.
+fn zeroed(chunk: &mut [MaybeUninit<f64>]) -> &mut [f64] {
+    chunk.fill(MaybeUninit::new(0.0));
+    // SAFETY: every element of `chunk` was initialised on the line above, and
+    // `MaybeUninit<f64>` has the layout of `f64`.
+    unsafe { &mut *(core::ptr::from_mut::<[MaybeUninit<f64>]>(chunk) as *mut [f64]) }
+}
+
+/// A caller's buffer is already initialised.
+fn as_is(chunk: &mut [f64]) -> &mut [f64] {
+    chunk
+}
+
+/// Outputs at least this long ask the kernel for huge pages.
+const HUGE_PAGE_MIN_BYTES: usize = 8 << 20;
+
+/// Back a fresh, untouched allocation of `len` values with transparent huge pages where
+/// the kernel offers them (Linux `madvise`): a few dozen page faults instead of tens of
+/// thousands for a long batch.
+fn advise_huge_pages(v: &mut Vec<f64>, len: usize) {
+    #[cfg(target_os = "linux")]
+    if len * 8 >= HUGE_PAGE_MIN_BYTES {
+        const HUGE: usize = 2 << 20;
+        let start = v.as_mut_ptr() as usize;
+        let lo = start.div_ceil(HUGE) * HUGE;
+        let hi = (start + len * 8) / HUGE * HUGE;
+        if hi > lo {
+            if let Some(p) = core::ptr::NonNull::new(lo as *mut core::ffi::c_void) {
+                // SAFETY: [lo, hi) lies inside the allocation just made; MADV_HUGEPAGE only
+                // changes how the kernel backs it. Failure (no THP) is harmless: ignored.
+                let _ = unsafe {
+                    nix::sys::mman::madvise(p, hi - lo, nix::sys::mman::MmapAdvise::MADV_HUGEPAGE)
+                };
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (v, len, HUGE_PAGE_MIN_BYTES);
 }
 
 /// [`map_rows`] into a caller's buffer of `n * width` values.
@@ -334,6 +382,17 @@ pub fn map_rows_into<E: Send>(
     out: &mut [f64],
     width: usize,
     f: impl Fn(usize, &mut [f64]) -> Result<(), E> + Sync,
+) -> Result<(), (usize, E)> {
+    par_rows(out, width, as_is, &f)
+}
+
+/// Split `out` into per-thread chunks of whole rows, turn each into rows with `init`, and
+/// run `f` on every row. Every chunk is passed through `init` before its rows run.
+fn par_rows<T: Send, E: Send>(
+    out: &mut [T],
+    width: usize,
+    init: fn(&mut [T]) -> &mut [f64],
+    f: &(impl Fn(usize, &mut [f64]) -> Result<(), E> + Sync),
 ) -> Result<(), (usize, E)> {
     if width == 0 {
         return Ok(());
@@ -344,8 +403,9 @@ pub fn map_rows_into<E: Send>(
     } else {
         1
     };
-    let run = |start: usize, chunk: &mut [f64]| -> Result<(), (usize, E)> {
-        for (k, row) in chunk.chunks_exact_mut(width).enumerate() {
+    let run = |start: usize, chunk: &mut [T]| -> Result<(), (usize, E)> {
+        let rows = init(chunk);
+        for (k, row) in rows.chunks_exact_mut(width).enumerate() {
             f(start + k, row).map_err(|e| (start + k, e))?;
         }
         Ok(())

@@ -305,3 +305,14 @@ def test_out_argument_is_filled_and_returned(rng):
         ac.stylus_pose(q[:2], out=ro)
     with pytest.raises(ValueError, match=r"^out: "):
         ac.stylus_pose(q[:2], out=np.empty((4, 4, 2)).transpose(2, 0, 1))
+
+
+def test_long_batch_error_names_the_first_failing_row():
+    p = np.tile(ac.circle_points(37)[:1], (20000, 1))
+    p[15000] = [1.0, 0.0, 0.0]
+    p[12000] = [1.0, 0.0, 0.0]
+    with pytest.raises(ac.UnreachableError) as e:
+        ac.ik_branch(p, 0.0)
+    assert e.value.index == 12000
+    big = ac.ik_branch(p[:11000], 0.0)
+    np.testing.assert_array_equal(big[10999], ac.ik_branch(p[0], 0.0))
