@@ -30,7 +30,12 @@ import sys
 import timeit
 from typing import Callable, Dict, List, Optional, Tuple
 
-import numpy as np
+# BLAS threads that spin after a solve would steal the cores from armcore's batch threads;
+# every peer here is single-threaded per call anyway.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402  (after the thread settings)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
