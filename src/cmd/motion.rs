@@ -8,7 +8,7 @@ use arm_core::{Joints, forward};
 use clap::Args;
 
 use crate::model_file;
-use crate::record::{Recorder, RunInfo, now_ns};
+use crate::record::{JointSample, Recorder, RunInfo, now_ns};
 use crate::tasks::motion::{self, drive, plan_joint_move, plan_tip_move};
 use crate::tasks::target::{TargetArgs, open_target};
 
@@ -68,6 +68,9 @@ fn start_config(c: &MoveCommon) -> Result<Option<Joints>> {
     }
 }
 
+/// Cycles (at the move rate) that each sag correction holds its goal.
+const SETTLE_CYCLES: usize = 30;
+
 fn run_move(
     c: &MoveCommon,
     plan: impl Fn(&arm_core::ArmModel, &Joints) -> Result<motion::Move>,
@@ -95,7 +98,32 @@ fn run_move(
         )?),
         None => None,
     };
-    let result = drive(target.as_mut(), &mv, rec.as_mut(), t0, !c.fast);
+    let result = drive(target.as_mut(), &mv, rec.as_mut(), t0, !c.fast).and_then(|_| {
+        // Hold the end and take out the servos' sag, recording every cycle.
+        let want = mv.end().unwrap_or(from);
+        let dt = 1.0 / motion::MOVE_RATE_HZ;
+        let t_end = mv.samples.last().map_or(0.0, |(t, _)| *t);
+        let mut k = 0u64;
+        motion::correct_sag(&model, &want, 2, |g| {
+            let mut last = None;
+            for _ in 0..SETTLE_CYCLES {
+                let m = target.cycle(g, dt)?;
+                k += 1;
+                if let Some(r) = rec.as_mut() {
+                    let stamp = t0 + ((t_end + k as f64 * dt) * 1e9).round() as u64;
+                    let cmd = JointSample {
+                        position: *g,
+                        velocity: Joints::zeros(),
+                        effort: Joints::zeros(),
+                    };
+                    r.record_cycle(stamp, &cmd, &m)?;
+                }
+                last = Some(m);
+            }
+            last.ok_or_else(|| anyhow::anyhow!("no settle cycle ran"))
+        })
+        .map(|(_, m)| m)
+    });
     let stopped = target.stop();
     if let Some(r) = rec {
         r.finish()?;

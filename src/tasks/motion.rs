@@ -153,6 +153,29 @@ pub fn drive(
     last.context("an empty move")
 }
 
+/// Servos with a P-like compliance (the AX-12A's compliance slope, and the simulator's
+/// model of it) sag under the arm's weight. Hold `want`, then correct the goal by what the
+/// encoders measure, `rounds` times, keeping the goal inside the limits. `hold` commands a
+/// goal for a while and returns the last measured sample. Returns the last goal and sample.
+pub fn correct_sag(
+    model: &ArmModel,
+    want: &Joints,
+    rounds: usize,
+    mut hold: impl FnMut(&Joints) -> Result<JointSample>,
+) -> Result<(Joints, JointSample)> {
+    let mut goal = *want;
+    let mut m = hold(&goal)?;
+    for _ in 0..rounds {
+        let next = goal + (want - m.position);
+        if model.check_limits(&next).is_err() {
+            break;
+        }
+        goal = next;
+        m = hold(&goal)?;
+    }
+    Ok((goal, m))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

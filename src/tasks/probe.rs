@@ -739,18 +739,9 @@ pub fn run_probe(
         };
         run.go(&approach, cfg.table_z)?;
         let q_touch = run.go(&touch, cfg.table_z)?;
-        let mut goal = q_touch;
-        let mut m = run.hold(&goal, cfg.hold)?;
-        // The servos sag under the arm's weight (P-like compliance): correct the goal by
-        // what the encoders measure, twice, within the limits.
-        for _ in 0..2 {
-            let next = goal + (q_touch - m.position);
-            if model.check_limits(&next).is_err() {
-                break;
-            }
-            goal = next;
-            m = run.hold(&goal, cfg.hold)?;
-        }
+        // The servos sag under the arm's weight: correct the goal twice by the encoders.
+        let (_, m) =
+            crate::tasks::motion::correct_sag(model, &q_touch, 2, |g| run.hold(g, cfg.hold))?;
         let tip = forward(model, &m.position).stylus(model).translation.vector;
         run.go(&approach, cfg.table_z)?;
         let nearest = truth

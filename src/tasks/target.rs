@@ -21,6 +21,9 @@ pub struct TargetArgs {
     /// Serial port of a real arm (e.g. /dev/ttyUSB0); the simulated arm when absent.
     #[arg(long, value_name = "DEV")]
     pub port: Option<String>,
+    /// Use the simulated servo bus in-process (the default; cannot be combined with --port).
+    #[arg(long, conflicts_with = "port")]
+    pub sim: bool,
     /// Per-arm calibration file (TOML: port, protocol, IDs, offsets, directions).
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,

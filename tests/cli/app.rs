@@ -212,8 +212,9 @@ fn move_and_home_reach_their_targets() {
         .split(',')
         .map(|v| v.trim().parse().unwrap())
         .collect();
+    // The servos sag about 3 mm under the arm's weight; the move corrects for it.
     assert!(
-        (tip[0] - 150.0).abs() < 5.0 && tip[1].abs() < 5.0 && (tip[2] - 120.0).abs() < 5.0,
+        (tip[0] - 150.0).abs() < 1.0 && tip[1].abs() < 1.0 && (tip[2] - 120.0).abs() < 1.0,
         "{out}"
     );
     let out = stdout_ok(&["home", "--fast", "--from", "0.3", "1.2", "-0.8", "-0.4"]);
