@@ -6,7 +6,7 @@ use std::hint::black_box;
 use arm_core::circle::{Circle, circle_configurations};
 use arm_core::ik::{Branch, TipTarget, ik_all, ik_branch};
 use arm_core::jacobian::{condition_number, jacobian_stylus};
-use arm_core::{ArmModel, Joints, forward};
+use arm_core::{ArmModel, Joints, forward, stylus_pose};
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -43,7 +43,14 @@ fn bench(c: &mut Criterion) {
         i
     };
 
-    c.bench_function("fk_full_pose", |b| {
+    c.bench_function("fk_stylus_pose", |b| {
+        b.iter_batched(
+            || qs[next()],
+            |q| stylus_pose(black_box(&m), black_box(&q)),
+            BatchSize::SmallInput,
+        )
+    });
+    c.bench_function("fk_all_frames", |b| {
         b.iter_batched(
             || qs[next()],
             |q| forward(black_box(&m), black_box(&q)),

@@ -82,7 +82,8 @@ impl Kinematics {
 #[must_use]
 pub fn forward(model: &ArmModel, q: &Joints) -> Kinematics {
     let mut frames = [Pose::identity(); 5];
-    for i in 0..4 {
+    frames[1] = dh_transform(&model.dh[0], q[0]);
+    for i in 1..4 {
         frames[i + 1] = compose_dh(&frames[i], &model.dh[i], q[i]);
     }
     Kinematics { q: *q, frames }
@@ -121,16 +122,32 @@ fn compose_dh(parent: &Pose, row: &DhRow, q: f64) -> Pose {
     )
 }
 
-/// The stylus pose T40 of problem 1 (with the model's tool transform applied).
+/// T04 alone, composed in place without keeping the intermediate frames.
+#[inline]
+fn frame4(model: &ArmModel, q: &Joints) -> Pose {
+    let mut t = dh_transform(&model.dh[0], q[0]);
+    for i in 1..4 {
+        t = compose_dh(&t, &model.dh[i], q[i]);
+    }
+    t
+}
+
+/// The stylus pose T40 of problem 1 (with the model's tool transform applied). The same
+/// as `forward(model, q).stylus(model)`, without keeping the other frames.
 #[must_use]
 pub fn stylus_pose(model: &ArmModel, q: &Joints) -> Pose {
-    forward(model, q).stylus(model)
+    let t = frame4(model, q);
+    if model.tool == Pose::identity() {
+        t
+    } else {
+        t * model.tool
+    }
 }
 
 /// The camera pose T50 of problem 1.
 #[must_use]
 pub fn camera_pose(model: &ArmModel, q: &Joints) -> Pose {
-    forward(model, q).camera(model)
+    frame4(model, q) * model.camera
 }
 
 #[cfg(test)]
@@ -145,6 +162,16 @@ mod tests {
         let t = k.tip().translation.vector;
         assert!((t.x - 0.236).abs() < 1e-15 && t.y.abs() < 1e-15 && (t.z - 0.05).abs() < 1e-15);
         assert_eq!(k.pitch(), 0.0);
+    }
+
+    #[test]
+    fn single_pose_functions_equal_the_frames() {
+        let mut m = ArmModel::dtu();
+        m.tool = Pose::from_parts(Translation3::new(0.01, -0.002, 0.0), Rotation3::identity());
+        let q = Joints::new(0.3, 1.1, -0.7, 0.4);
+        let k = forward(&m, &q);
+        assert_eq!(stylus_pose(&m, &q), k.stylus(&m));
+        assert_eq!(camera_pose(&m, &q), k.camera(&m));
     }
 
     #[test]
