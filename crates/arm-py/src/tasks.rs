@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use arm::model_file::{load_model, write_model};
+use arm::record::{Recorder, RunInfo, now_ns};
 use arm::tasks::probe::{ProbeConfig, run_probe as app_probe};
 use arm::tasks::run_circle::{RunArgs, execute};
 use arm::tasks::target::{TargetArgs, open_target};
@@ -36,6 +37,7 @@ fn target_args(
         return Err(bad_arg("protocol", "use 1 (AX-12A) or 2 (X-series)"));
     }
     Ok(TargetArgs {
+        sim: port.is_none(),
         port,
         calibration: calibration.map(PathBuf::from),
         protocol,
@@ -91,15 +93,21 @@ pub fn run_circle<'py>(
 
 /// Run the probe task (problem 11b) on a seeded synthetic scene with the simulated arm
 /// (or the arm on `port`): plan views, detect and back-project the red candies, touch
-/// each. Returns a dict: seed, candies, reds, views, located (K, 3) m, touches (T, 3)
+/// each, recording to the MCAP file `record` when given (camera images, annotations,
+/// joints and frames). Returns a dict: seed, candies, reds, views, located (K, 3) m, touches (T, 3)
 /// target m, touch_tips (T, 3) m, hits (T,) bool, touch_errors_mm (T,), missed (M, 3) m,
 /// wrong, max_error_mm, mean_error_mm.
 #[pyfunction]
-#[pyo3(signature = (*, seed=11, candies=20, port=None, calibration=None, protocol=1, model=None))]
+#[pyo3(signature = (*, seed=11, candies=20, record=None, port=None, calibration=None, protocol=1, model=None))]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "keyword arguments of the Python API"
+)]
 pub fn run_probe<'py>(
     py: Python<'py>,
     seed: u64,
     candies: usize,
+    record: Option<String>,
     port: Option<String>,
     calibration: Option<String>,
     protocol: u8,
@@ -115,7 +123,38 @@ pub fn run_probe<'py>(
     let r = py
         .detach(|| {
             let mut target = open_target(&m, &targs, true)?;
-            app_probe(&m, &cfg, target.as_mut(), None, 0, false, None, None)
+            let start = now_ns();
+            let mut rec = match &record {
+                Some(p) => Some(Recorder::create(
+                    std::path::Path::new(p),
+                    &m,
+                    &RunInfo {
+                        task: "probe".to_owned(),
+                        command_line: "armcore.run_probe()".to_owned(),
+                        calibration: target.calibration_text(),
+                        target: target.name(),
+                    },
+                    start,
+                )?),
+                None => None,
+            };
+            let result = app_probe(
+                &m,
+                &cfg,
+                target.as_mut(),
+                rec.as_mut(),
+                start,
+                false,
+                None,
+                None,
+            );
+            let stopped = target.stop();
+            if let Some(r) = rec {
+                r.finish()?;
+            }
+            let report = result?;
+            stopped?;
+            Ok::<_, anyhow::Error>(report)
         })
         .map_err(task_err)?;
     let d = PyDict::new(py);

@@ -18,8 +18,17 @@ def test_run_circle_records_and_tracks_the_circle(tmp_path):
     assert out.read_bytes()[:8] == b"\x89MCAP0\r\n"  # the MCAP magic
 
 
-def test_run_probe_touches_the_red_candies():
-    r = ac.run_probe(seed=11)
+def test_run_probe_touches_the_red_candies(tmp_path):
+    out = tmp_path / "probe.mcap"
+    r = ac.run_probe(seed=11, record=str(out))
+    from mcap.reader import make_reader
+
+    with out.open("rb") as f:
+        reader = make_reader(f)
+        topics = {c.topic for c in reader.get_summary().channels.values()}
+        n_images = sum(1 for _ in reader.iter_messages(topics=["/camera/image/compressed"]))
+    assert {"/camera/image/compressed", "/camera/annotations", "/joint_states", "/tf"} <= topics
+    assert n_images == r["views"]
     assert r["reds"] >= 1 and len(r["hits"]) == r["touches"].shape[0]
     assert r["located"].shape[1] == 3
     assert all(r["hits"]) and r["wrong"] == 0 and r["missed"].shape == (0, 3)

@@ -391,6 +391,7 @@ def run_probe(
     *,
     seed: int = 11,
     candies: int = 20,
+    record: Optional[str] = None,
     port: Optional[str] = None,
     calibration: Optional[str] = None,
     protocol: int = 1,
