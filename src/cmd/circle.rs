@@ -43,6 +43,8 @@ pub struct CircleArgs {
 struct CircleJson<'a> {
     problem3_8_9: &'a CircleReport,
     problems_6_7_8_10: &'a crate::tasks::plan::PlanReport,
+    /// What happened on the arm (absent with `--no-run`).
+    run: Option<&'a crate::tasks::run_circle::RunSummary>,
 }
 
 fn params(args: &CircleArgs) -> Result<CircleParams> {
@@ -70,14 +72,17 @@ pub fn run(args: &CircleArgs) -> Result<()> {
     let report = circle_report(&model, &p)?;
     let dynamics = crate::tasks::plan::plan_report(&p.circle, p.pitch, &args.plan)?;
     if args.json {
+        let run =
+            crate::tasks::run_circle::plots_and_run(&model, &p.circle, p.pitch, &args.run, true)?;
         println!(
             "{}",
             serde_json::to_string_pretty(&CircleJson {
                 problem3_8_9: &report,
                 problems_6_7_8_10: &dynamics,
+                run: run.as_ref(),
             })?
         );
-        return Ok(());
+        return crate::tasks::run_circle::check_interrupted(run.as_ref());
     }
     print_table(&report);
     crate::tasks::plan::print_plan_report(&dynamics);

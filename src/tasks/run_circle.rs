@@ -307,6 +307,22 @@ pub fn after_plan(
     pitch: f64,
     args: &RunArgs,
 ) -> Result<()> {
+    let summary = plots_and_run(model, circle, pitch, args, false)?;
+    if let Some(s) = &summary {
+        print_summary(s);
+    }
+    check_interrupted(summary.as_ref())
+}
+
+/// Write the figures (with `--plots`) and run the plan on the arm (unless `--no-run`).
+/// `quiet` sends the progress lines to stderr, for `--json` on stdout.
+pub fn plots_and_run(
+    model: &ArmModel,
+    circle: &arm_core::Circle,
+    pitch: f64,
+    args: &RunArgs,
+    quiet: bool,
+) -> Result<Option<RunSummary>> {
     let base = PlanConfig {
         circle: *circle,
         pitch,
@@ -314,15 +330,23 @@ pub fn after_plan(
     };
     if let Some(dir) = &args.plots {
         let files = crate::tasks::figures::write_circle_plots(model, &base, dir)?;
-        println!("\nwrote {} figures into {}", files.len(), dir.display());
+        let line = format!("wrote {} figures into {}", files.len(), dir.display());
+        if quiet {
+            eprintln!("{line}");
+        } else {
+            println!("\n{line}");
+        }
     }
     if args.no_run {
-        return Ok(());
+        return Ok(None);
     }
     let command_line = std::env::args().collect::<Vec<_>>().join(" ");
-    let summary = execute(model, &base, args, &command_line)?;
-    print_summary(&summary);
-    if summary.interrupted {
+    execute(model, &base, args, &command_line).map(Some)
+}
+
+/// The error to return after a run that Ctrl-C stopped.
+pub fn check_interrupted(summary: Option<&RunSummary>) -> Result<()> {
+    if summary.is_some_and(|s| s.interrupted) {
         bail!("stopped by Ctrl-C; the arm holds its position and the recording is complete");
     }
     Ok(())

@@ -8,7 +8,8 @@ fn f(v: &serde_json::Value) -> f64 {
 
 #[test]
 fn circle_json_has_the_37_configurations_of_problem_3() {
-    let v = arm_cli_json(&["circle", "--json"]);
+    let v = arm_cli_json(&["circle", "--json", "--no-run"]);
+    assert!(v["run"].is_null(), "--no-run must not run the arm");
     let rows = v["problem3_8_9"]["rows"].as_array().expect("rows");
     let reference = vectors("seed-problems.json");
     let want = reference["problem3_configurations"].as_array().unwrap();
@@ -28,6 +29,18 @@ fn circle_json_has_the_37_configurations_of_problem_3() {
     for i in 0..4 {
         assert!((f(&tau0[i]) - f(&want_tau[i])).abs() < 1e-9);
     }
+}
+
+#[test]
+fn circle_json_carries_the_run_on_the_simulated_arm() {
+    let v = arm_cli_json(&["circle", "--json", "--fast"]);
+    let run = &v["run"];
+    assert_eq!(run["target"], "simulated");
+    assert!(run["cycles"].as_u64().expect("cycles") > 100);
+    assert_eq!(run["cycles"], run["planned_cycles"]);
+    // The tip follows the plan to within a few millimetres on the simulated servos.
+    let err = f(&run["max_tip_error_mm"]);
+    assert!(err > 0.0 && err < 10.0, "{err}");
 }
 
 #[test]
