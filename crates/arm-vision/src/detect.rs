@@ -509,10 +509,8 @@ fn contours_of(mask: &Mat, offset: Point) -> Result<Vector<Vector<Point>>> {
     Ok(cs)
 }
 
-/// Splits a region into candies at the cores of its distance transform; `None` when it
-/// has a single core.
-fn split(s: &Shape, frac: f64) -> Result<Option<Vec<Shape>>> {
-    let pad = 2;
+/// The region of a shape filled in a mask of its bounding box plus `pad` pixels each side.
+fn region_mask(s: &Shape, pad: i32) -> Result<Mat> {
     let r = s.bbox;
     let (w, h) = (r.width + 2 * pad, r.height + 2 * pad);
     let mut roi = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
@@ -529,6 +527,16 @@ fn split(s: &Shape, frac: f64) -> Result<Option<Vec<Shape>>> {
         i32::MAX,
         Point::new(pad - r.x, pad - r.y),
     )?;
+    Ok(roi)
+}
+
+/// Splits a region into candies at the cores of its distance transform; `None` when it
+/// has a single core.
+fn split(s: &Shape, frac: f64) -> Result<Option<Vec<Shape>>> {
+    let pad = 2;
+    let r = s.bbox;
+    let (w, h) = (r.width + 2 * pad, r.height + 2 * pad);
+    let roi = region_mask(s, pad)?;
     let mut dist = Mat::default();
     imgproc::distance_transform(&roi, &mut dist, imgproc::DIST_L2, 3, cvcore::CV_32F)?;
     let mut max = 0.0;
@@ -657,20 +665,7 @@ fn split_by_area(s: &Shape, single_area: f64) -> Result<Option<Vec<Shape>>> {
     let pad = 2;
     let r = s.bbox;
     let (w, h) = (r.width + 2 * pad, r.height + 2 * pad);
-    let mut roi = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
-    let mut one = Vector::<Vector<Point>>::new();
-    one.push(s.contour.clone());
-    imgproc::draw_contours(
-        &mut roi,
-        &one,
-        0,
-        Scalar::all(255.0),
-        imgproc::FILLED,
-        imgproc::LINE_8,
-        &cvcore::no_array(),
-        i32::MAX,
-        Point::new(pad - r.x, pad - r.y),
-    )?;
+    let roi = region_mask(s, pad)?;
     let mo = imgproc::moments(&roi, true)?;
     if mo.m00 <= 0.0 {
         return Ok(None);
