@@ -511,8 +511,12 @@ fn contours_of(mask: &Mat, offset: Point) -> Result<Vector<Vector<Point>>> {
 
 /// The region of a shape filled in a mask of its bounding box plus `pad` pixels each side.
 fn region_mask(s: &Shape, pad: i32) -> Result<Mat> {
-    let r = s.bbox;
-    let (w, h) = (r.width + 2 * pad, r.height + 2 * pad);
+    fill_mask(s, s.bbox, pad)
+}
+
+/// A mask covering `rect` (plus `pad` pixels each side) with the shape's contour filled.
+fn fill_mask(s: &Shape, rect: Rect, pad: i32) -> Result<Mat> {
+    let (w, h) = (rect.width + 2 * pad, rect.height + 2 * pad);
     let mut roi = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
     let mut one = Vector::<Vector<Point>>::new();
     one.push(s.contour.clone());
@@ -525,7 +529,7 @@ fn region_mask(s: &Shape, pad: i32) -> Result<Mat> {
         imgproc::LINE_8,
         &cvcore::no_array(),
         i32::MAX,
-        Point::new(pad - r.x, pad - r.y),
+        Point::new(pad - rect.x, pad - rect.y),
     )?;
     Ok(roi)
 }
@@ -726,21 +730,7 @@ fn mean_colour(bgr: &Mat, s: &Shape, format: PixelFormat) -> Result<[f64; 3]> {
     if r.width <= 0 || r.height <= 0 {
         return Ok([0.0; 3]);
     }
-    let mut m =
-        Mat::new_rows_cols_with_default(r.height, r.width, cvcore::CV_8UC1, Scalar::all(0.0))?;
-    let mut one = Vector::<Vector<Point>>::new();
-    one.push(s.contour.clone());
-    imgproc::draw_contours(
-        &mut m,
-        &one,
-        0,
-        Scalar::all(255.0),
-        imgproc::FILLED,
-        imgproc::LINE_8,
-        &cvcore::no_array(),
-        i32::MAX,
-        Point::new(-r.x, -r.y),
-    )?;
+    let m = fill_mask(s, r, 0)?;
     let sub = Mat::roi(bgr, r)?;
     let c = cvcore::mean(&sub, &m)?;
     Ok(if format == PixelFormat::Rgb {
