@@ -1,12 +1,15 @@
 //! Criterion benchmarks of the dynamics and trajectory hot paths (issue 3 goals: D <= 120
 //! ns, C <= 250 ns, g <= 60 ns, RNEA <= 150 ns, forward dynamics <= 300 ns, the whole
-//! default circle plan <= 20 us). D, C and g are measured from the joint angles (forward
-//! kinematics included, as Pinocchio's figures are) and, separately, from a given
-//! `Kinematics`.
+//! default circle plan <= 20 us). D, C and g are measured from the joint angles (the
+//! `*_at` functions: every sine and cosine included, as Pinocchio's figures are) and,
+//! separately, from a given `Kinematics`.
 
 use std::hint::black_box;
 
-use arm_core::dynamics::{coriolis_matrix, forward_dynamics, gravity, lagrangian, mass_matrix};
+use arm_core::dynamics::{
+    coriolis_matrix_at, forward_dynamics, gravity, gravity_at, lagrangian_at, mass_matrix,
+    mass_matrix_at,
+};
 use arm_core::plan::{DefaultPlan, Interpolant, PlanConfig, plan};
 use arm_core::rnea::rnea;
 use arm_core::trajectory::{Quintic, State};
@@ -42,7 +45,7 @@ fn bench(c: &mut Criterion) {
     c.bench_function("mass_matrix_from_q", |b| {
         b.iter_batched(
             || xs[next()].0,
-            |q| mass_matrix(black_box(&m), &forward(black_box(&m), black_box(&q))),
+            |q| mass_matrix_at(black_box(&m), black_box(&q)),
             BatchSize::SmallInput,
         )
     });
@@ -56,20 +59,14 @@ fn bench(c: &mut Criterion) {
     c.bench_function("coriolis_matrix_from_q", |b| {
         b.iter_batched(
             || xs[next()],
-            |(q, qd, _)| {
-                coriolis_matrix(
-                    black_box(&m),
-                    &forward(black_box(&m), black_box(&q)),
-                    black_box(&qd),
-                )
-            },
+            |(q, qd, _)| coriolis_matrix_at(black_box(&m), black_box(&q), black_box(&qd)),
             BatchSize::SmallInput,
         )
     });
     c.bench_function("gravity_from_q", |b| {
         b.iter_batched(
             || xs[next()].0,
-            |q| gravity(black_box(&m), &forward(black_box(&m), black_box(&q))),
+            |q| gravity_at(black_box(&m), black_box(&q)),
             BatchSize::SmallInput,
         )
     });
@@ -83,13 +80,7 @@ fn bench(c: &mut Criterion) {
     c.bench_function("lagrangian_d_c_g_from_q", |b| {
         b.iter_batched(
             || xs[next()],
-            |(q, qd, _)| {
-                lagrangian(
-                    black_box(&m),
-                    &forward(black_box(&m), black_box(&q)),
-                    black_box(&qd),
-                )
-            },
+            |(q, qd, _)| lagrangian_at(black_box(&m), black_box(&q), black_box(&qd)),
             BatchSize::SmallInput,
         )
     });

@@ -22,7 +22,8 @@ use nalgebra::{Cholesky, Matrix4, Vector3};
 use crate::error::{Error, check_finite};
 use crate::fk::{Kinematics, forward};
 use crate::model::{ArmModel, Joints};
-use crate::rnea::{bias_torques, rnea};
+use crate::planar::{self, Family, PlaneAngles};
+use crate::rnea::{joint_trig, rnea, rnea_trig};
 
 /// The 4x4 mass (inertia) matrix D(q), kg m^2; symmetric positive definite.
 pub type MassMatrix = Matrix4<f64>;
@@ -107,9 +108,29 @@ fn symmetrize_upper(d: &mut MassMatrix) {
 }
 
 /// The mass matrix `D(q) = sum_i m_i Jv_i^T Jv_i + Jw_i^T R_i I_i R_i^T Jw_i`, kg m^2, with
-/// `Jv_i`, `Jw_i` the Jacobians of link i's centre of mass.
+/// `Jv_i`, `Jw_i` the Jacobians of link i's centre of mass. Arms of the closed-form family
+/// (as the DTU arm) take the plane route (every term in frame 1, the plane of joints 2..4); [`general::mass_matrix`]
+/// is the same for any DH chain.
 #[must_use]
 pub fn mass_matrix(model: &ArmModel, kin: &Kinematics) -> MassMatrix {
+    match Family::of(model) {
+        Some(f) => planar::mass_matrix(&f, model, &PlaneAngles::from_kinematics(kin)),
+        None => mass_matrix_general(model, kin),
+    }
+}
+
+/// [`mass_matrix`] from the joint angles (rad), with the forward kinematics it needs
+/// (three `sin_cos` calls for arms of the closed-form family: D does not depend on q1).
+#[must_use]
+pub fn mass_matrix_at(model: &ArmModel, q: &Joints) -> MassMatrix {
+    match Family::of(model) {
+        Some(f) => planar::mass_matrix(&f, model, &PlaneAngles::from_q(model, q)),
+        None => mass_matrix_general(model, &forward(model, q)),
+    }
+}
+
+#[inline]
+fn mass_matrix_general(model: &ArmModel, kin: &Kinematics) -> MassMatrix {
     // The rotational part in each link's own axes, z_a . R I R^T z_b = (R^T z_a) . I (R^T z_b):
     // no rotated inertia tensors to form.
     let mut z = [Vector3::zeros(); 4];
@@ -299,9 +320,23 @@ fn coriolis_of(t: &ComTerms, qd: &Joints) -> Matrix4<f64> {
 /// kind, `c_kj = 1/2 sum_i (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) q'_i`, N m s, with the
 /// analytic derivatives of D (no finite differences), summed in the contracted form
 /// `1/2 (D' + G - G^T)`, `G = d(D q')/dq`. With this choice `D' - 2C` is skew-symmetric.
+/// Arms of the closed-form family take the plane route (every term in frame 1, the plane of joints 2..4);
+/// [`general::coriolis_matrix`] is the same for any DH chain.
 #[must_use]
 pub fn coriolis_matrix(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Matrix4<f64> {
-    coriolis_of(&com_terms(model, kin), qd)
+    match Family::of(model) {
+        Some(f) => planar::coriolis_matrix(&f, model, &PlaneAngles::from_kinematics(kin), qd),
+        None => coriolis_of(&com_terms(model, kin), qd),
+    }
+}
+
+/// [`coriolis_matrix`] from the joint angles (rad) and velocities (rad/s).
+#[must_use]
+pub fn coriolis_matrix_at(model: &ArmModel, q: &Joints, qd: &Joints) -> Matrix4<f64> {
+    match Family::of(model) {
+        Some(f) => planar::coriolis_matrix(&f, model, &PlaneAngles::from_q(model, q), qd),
+        None => coriolis_of(&com_terms(model, &forward(model, q)), qd),
+    }
 }
 
 #[inline]
@@ -332,9 +367,28 @@ fn gravity_from(
 }
 
 /// The gravity vector `g(q) = dP/dq`, N m, with the potential energy
-/// `P = -sum_i m_i gravity . pc_i`.
+/// `P = -sum_i m_i gravity . pc_i`. Arms of the closed-form family take the plane route
+/// (every term in frame 1); [`general::gravity`] is the same for any DH chain.
 #[must_use]
 pub fn gravity(model: &ArmModel, kin: &Kinematics) -> Joints {
+    match Family::of(model) {
+        Some(f) => planar::gravity(&f, model, &PlaneAngles::from_kinematics(kin), kin.q[0]),
+        None => gravity_general(model, kin),
+    }
+}
+
+/// [`gravity`] from the joint angles (rad); q1 matters only when gravity has a component
+/// across the base axis.
+#[must_use]
+pub fn gravity_at(model: &ArmModel, q: &Joints) -> Joints {
+    match Family::of(model) {
+        Some(f) => planar::gravity(&f, model, &PlaneAngles::from_q(model, q), q[0]),
+        None => gravity_general(model, &forward(model, q)),
+    }
+}
+
+#[inline]
+fn gravity_general(model: &ArmModel, kin: &Kinematics) -> Joints {
     // Only the centres of mass are needed: skip the Jacobians.
     let mut z = [Vector3::zeros(); 4];
     let mut o = [Vector3::zeros(); 4];
@@ -368,9 +422,33 @@ impl Lagrangian {
     }
 }
 
-/// D, C and g at once (sharing the centre-of-mass Jacobians).
+/// D, C and g at once (sharing the centre-of-mass terms).
 #[must_use]
 pub fn lagrangian(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Lagrangian {
+    match Family::of(model) {
+        Some(f) => {
+            let (d, c, g) =
+                planar::lagrangian(&f, model, &PlaneAngles::from_kinematics(kin), &kin.q, qd);
+            Lagrangian { d, c, g }
+        }
+        None => lagrangian_general(model, kin, qd),
+    }
+}
+
+/// [`lagrangian`] from the joint angles (rad) and velocities (rad/s).
+#[must_use]
+pub fn lagrangian_at(model: &ArmModel, q: &Joints, qd: &Joints) -> Lagrangian {
+    match Family::of(model) {
+        Some(f) => {
+            let (d, c, g) = planar::lagrangian(&f, model, &PlaneAngles::from_q(model, q), q, qd);
+            Lagrangian { d, c, g }
+        }
+        None => lagrangian_general(model, &forward(model, q), qd),
+    }
+}
+
+#[inline]
+fn lagrangian_general(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Lagrangian {
     let t = com_terms(model, kin);
     Lagrangian {
         d: mass_matrix_of(&t),
@@ -441,9 +519,13 @@ pub fn forward_dynamics(
     check_finite(q.as_slice(), "joint angles")?;
     check_finite(qd.as_slice(), "joint velocities")?;
     check_finite(tau.as_slice(), "joint torques")?;
-    let kin = forward(model, q);
-    let d = mass_matrix(model, &kin);
-    let bias = bias_torques(model, q, qd);
+    // One set of sines and cosines serves both D and the bias.
+    let trig = joint_trig(model, q, &model.gravity);
+    let d = match Family::of(model) {
+        Some(f) => planar::mass_matrix(&f, model, &PlaneAngles::from_joint_trig(&trig)),
+        None => mass_matrix_general(model, &forward(model, q)),
+    };
+    let bias = rnea_trig(model, &trig, qd, &Joints::zeros(), &model.gravity);
     solve_mass_matrix(&d, &(tau - bias))
 }
 
@@ -524,4 +606,39 @@ where
 #[must_use]
 pub fn inverse_dynamics_rnea(model: &ArmModel, q: &Joints, qd: &Joints, qdd: &Joints) -> Joints {
     rnea(model, q, qd, qdd)
+}
+
+/// D, C and g computed for any DH chain, by the centre-of-mass Jacobians in the base frame.
+/// The functions of [`crate::dynamics`] give the same (to rounding) and take a faster
+/// route for arms of the closed-form family.
+pub mod general {
+    use nalgebra::Matrix4;
+
+    use super::{Lagrangian, MassMatrix, com_terms, coriolis_of};
+    use crate::fk::Kinematics;
+    use crate::model::{ArmModel, Joints};
+
+    /// The mass matrix D(q), kg m^2, for any DH chain.
+    #[must_use]
+    pub fn mass_matrix(model: &ArmModel, kin: &Kinematics) -> MassMatrix {
+        super::mass_matrix_general(model, kin)
+    }
+
+    /// The Coriolis matrix C(q, q'), N m s, for any DH chain.
+    #[must_use]
+    pub fn coriolis_matrix(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Matrix4<f64> {
+        coriolis_of(&com_terms(model, kin), qd)
+    }
+
+    /// The gravity vector g(q), N m, for any DH chain.
+    #[must_use]
+    pub fn gravity(model: &ArmModel, kin: &Kinematics) -> Joints {
+        super::gravity_general(model, kin)
+    }
+
+    /// D, C and g at once, for any DH chain.
+    #[must_use]
+    pub fn lagrangian(model: &ArmModel, kin: &Kinematics, qd: &Joints) -> Lagrangian {
+        super::lagrangian_general(model, kin, qd)
+    }
 }

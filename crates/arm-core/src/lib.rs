@@ -29,6 +29,7 @@ pub mod jacobian;
 pub mod math;
 pub mod model;
 pub mod plan;
+mod planar;
 pub mod rnea;
 pub mod trajectory;
 

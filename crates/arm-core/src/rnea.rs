@@ -11,9 +11,9 @@
 //! assert!(tau[1].abs() < 0.01);
 //! ```
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 
-use crate::fk::dh_transform;
+use crate::math::{sin_cos, sin_cos_exact};
 use crate::model::{ArmModel, Joints};
 
 /// Joint torques (N m) for positions `q` (rad), velocities `qd` (rad/s) and accelerations
@@ -33,9 +33,61 @@ pub fn rnea_with_gravity(
     qdd: &Joints,
     gravity: &Vector3<f64>,
 ) -> Joints {
-    // Per link i (frame i): rotation from frame i-1, the joint axis in frame i, the vector
-    // from origin i-1 to origin i in frame i, and the link's net force and moment.
-    let mut rot = [Matrix3::identity(); 4];
+    rnea_trig(model, &joint_trig(model, q, gravity), qd, qdd, gravity)
+}
+
+/// `(sin, cos)` of every joint angle (offset included). The base angle only turns gravity
+/// into frame 1; with gravity along the base axis z0 it does not matter, and its sine and
+/// cosine are left at (0, 1) without calling `sin_cos`.
+#[inline]
+pub(crate) fn joint_trig(model: &ArmModel, q: &Joints, gravity: &Vector3<f64>) -> JointTrig {
+    let mut t = [(0.0, 1.0); 4];
+    let first = usize::from(gravity.x == 0.0 && gravity.y == 0.0);
+    for i in first..4 {
+        t[i] = sin_cos(q[i] + model.dh[i].theta_offset);
+    }
+    t
+}
+
+/// `(sin, cos)` of each joint angle.
+pub(crate) type JointTrig = [(f64, f64); 4];
+
+/// `R^T v` for a DH rotation `R = Rz(theta) Rx(alpha)`: `Rx(-alpha) Rz(-theta) v`.
+#[inline(always)]
+fn rot_t(st: f64, ct: f64, sa: f64, ca: f64, v: &Vector3<f64>) -> Vector3<f64> {
+    let x = ct * v.x + st * v.y;
+    let y = ct * v.y - st * v.x;
+    if sa == 0.0 {
+        Vector3::new(x, y, v.z)
+    } else {
+        Vector3::new(x, ca * y + sa * v.z, ca * v.z - sa * y)
+    }
+}
+
+/// `R v` for a DH rotation `R = Rz(theta) Rx(alpha)`.
+#[inline(always)]
+fn rot(st: f64, ct: f64, sa: f64, ca: f64, v: &Vector3<f64>) -> Vector3<f64> {
+    let (y, z) = if sa == 0.0 {
+        (v.y, v.z)
+    } else {
+        (ca * v.y - sa * v.z, sa * v.y + ca * v.z)
+    };
+    Vector3::new(ct * v.x - st * y, st * v.x + ct * y, z)
+}
+
+/// RNEA with the joints' sines and cosines given.
+#[inline]
+pub(crate) fn rnea_trig(
+    model: &ArmModel,
+    trig: &JointTrig,
+    qd: &Joints,
+    qdd: &Joints,
+    gravity: &Vector3<f64>,
+) -> Joints {
+    // Per link i (frame i): the twist's sine and cosine, the joint axis z_{i-1} in frame i,
+    // the vector from origin i-1 to origin i in frame i, and the link's net force and
+    // moment.
+    let mut twist = [(0.0, 1.0); 4];
     let mut axis = [Vector3::zeros(); 4];
     let mut r = [Vector3::zeros(); 4];
     let mut force = [Vector3::zeros(); 4];
@@ -46,22 +98,22 @@ pub fn rnea_with_gravity(
     // The base accelerates upwards at -gravity: gravity acts on every link this way.
     let mut a = -gravity;
     for i in 0..4 {
-        let t = dh_transform(&model.dh[i], q[i]);
-        let ri = *t.rotation.matrix();
-        let rt = ri.transpose();
-        let b = Vector3::new(ri[(2, 0)], ri[(2, 1)], ri[(2, 2)]); // z_{i-1} in frame i
-        let p = rt * t.translation.vector;
-        let w_prev = rt * w;
+        let row = &model.dh[i];
+        let (st, ct) = trig[i];
+        let (sa, ca) = sin_cos_exact(row.alpha);
+        let b = Vector3::new(0.0, sa, ca); // z_{i-1} in frame i
+        let p = Vector3::new(row.a, sa * row.d, ca * row.d);
+        let w_prev = rot_t(st, ct, sa, ca, &w);
         w = w_prev + b * qd[i];
-        dw = rt * dw + b * qdd[i] + w_prev.cross(&b) * qd[i];
-        a = rt * a + dw.cross(&p) + w.cross(&w.cross(&p));
+        dw = rot_t(st, ct, sa, ca, &dw) + b * qdd[i] + w_prev.cross(&b) * qd[i];
+        a = rot_t(st, ct, sa, ca, &a) + dw.cross(&p) + w.cross(&w.cross(&p));
         let link = &model.links[i];
         let c = link.com;
         let ac = a + dw.cross(&c) + w.cross(&w.cross(&c));
         let iw = link.inertia * w;
         force[i] = ac * link.mass;
         moment[i] = link.inertia * dw + w.cross(&iw);
-        rot[i] = ri;
+        twist[i] = (sa, ca);
         axis[i] = b;
         r[i] = p;
     }
@@ -72,7 +124,9 @@ pub fn rnea_with_gravity(
     for i in (0..4).rev() {
         // Bring the child's wrench into frame i (the child's rotation maps i+1 -> i).
         let (f_child, n_child) = if i < 3 {
-            (rot[i + 1] * f, rot[i + 1] * n)
+            let (st, ct) = trig[i + 1];
+            let (sa, ca) = twist[i + 1];
+            (rot(st, ct, sa, ca, &f), rot(st, ct, sa, ca, &n))
         } else {
             (Vector3::zeros(), Vector3::zeros())
         };

@@ -396,3 +396,139 @@ fn contracted_coriolis_equals_the_christoffel_sum_over_the_tensor() {
         assert!((fast - full).abs().max() <= tol, "{fast} vs {full}");
     }
 }
+
+/// A random arm of the closed-form family: vertical or tilted base twist of either sign,
+/// random lengths, offsets, masses, centres of mass, full inertia tensors (products of
+/// inertia included) and, when `tilted_gravity`, gravity with a horizontal component.
+fn random_family_model(r: &mut impl Rng, tilted_gravity: bool) -> ArmModel {
+    let mut m = ArmModel::dtu();
+    let sign = if r.random_bool(0.5) { 1.0 } else { -1.0 };
+    m.dh[0].alpha = sign * core::f64::consts::FRAC_PI_2;
+    m.dh[0].a = r.random_range(-0.05..0.05);
+    m.dh[0].d = r.random_range(0.0..0.1);
+    for row in &mut m.dh {
+        row.theta_offset = r.random_range(-1.0..1.0);
+    }
+    for row in &mut m.dh[1..] {
+        row.a = r.random_range(0.02..0.2);
+    }
+    for link in &mut m.links {
+        link.mass = r.random_range(0.01..0.5);
+        link.com = Vector3::from_fn(|_, _| r.random_range(-0.05..0.05));
+        let a = nalgebra::Matrix3::from_fn(|_, _| r.random_range(-0.01..0.01));
+        link.inertia = a * a.transpose() + nalgebra::Matrix3::identity() * 1e-6;
+    }
+    if tilted_gravity {
+        m.gravity = Vector3::from_fn(|_, _| r.random_range(-10.0..10.0));
+    }
+    m
+}
+
+#[test]
+fn plane_route_equals_the_general_chain_on_random_family_arms() {
+    use arm_core::dynamics::{
+        coriolis_matrix_at, general, gravity_at, lagrangian_at, mass_matrix_at,
+    };
+    let mut r = rng(211);
+    for n in 0..400 {
+        let m = random_family_model(&mut r, n % 2 == 1);
+        let (q, qd, _) = random_state(&mut r, &m);
+        let kin = forward(&m, &q);
+        let d = general::mass_matrix(&m, &kin);
+        let c = general::coriolis_matrix(&m, &kin, &qd);
+        let g = general::gravity(&m, &kin);
+        assert_close(
+            "D",
+            mass_matrix(&m, &kin).as_slice(),
+            d.as_slice(),
+            1e-12,
+            0.0,
+        );
+        assert_close(
+            "D(q)",
+            mass_matrix_at(&m, &q).as_slice(),
+            d.as_slice(),
+            1e-12,
+            0.0,
+        );
+        assert_close(
+            "C",
+            coriolis_matrix(&m, &kin, &qd).as_slice(),
+            c.as_slice(),
+            1e-12,
+            0.0,
+        );
+        assert_close(
+            "C(q)",
+            coriolis_matrix_at(&m, &q, &qd).as_slice(),
+            c.as_slice(),
+            1e-12,
+            0.0,
+        );
+        assert_close("g", gravity(&m, &kin).as_slice(), g.as_slice(), 1e-12, 0.0);
+        assert_close(
+            "g(q)",
+            gravity_at(&m, &q).as_slice(),
+            g.as_slice(),
+            1e-12,
+            0.0,
+        );
+        for l in [lagrangian(&m, &kin, &qd), lagrangian_at(&m, &q, &qd)] {
+            assert_close("lagrangian D", l.d.as_slice(), d.as_slice(), 1e-12, 0.0);
+            assert_close("lagrangian C", l.c.as_slice(), c.as_slice(), 1e-12, 0.0);
+            assert_close("lagrangian g", l.g.as_slice(), g.as_slice(), 1e-12, 0.0);
+        }
+        let qdd = Joints::from_fn(|_, _| r.random_range(-10.0..10.0));
+        let tau = general::lagrangian(&m, &kin, &qd).torques(&qd, &qdd);
+        assert_close(
+            "RNEA",
+            rnea(&m, &q, &qd, &qdd).as_slice(),
+            tau.as_slice(),
+            1e-12,
+            0.0,
+        );
+        let back = forward_dynamics(&m, &q, &qd, &tau).unwrap();
+        assert_close(
+            "forward dynamics",
+            back.as_slice(),
+            qdd.as_slice(),
+            1e-9,
+            1.0,
+        );
+        if n % 2 == 1 {
+            // A horizontal gravity component loads the base joint, which the plane route
+            // must carry too.
+            assert!(
+                g[0].abs() > 1e-6,
+                "tilted gravity should load joint 1: {g:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn arms_outside_the_family_use_the_general_chain() {
+    use arm_core::dynamics::{general, gravity_at, mass_matrix_at};
+    let mut r = rng(212);
+    let mut m = random_family_model(&mut r, true);
+    m.dh[2].alpha = 0.3; // joint 3 no longer parallel to joint 2
+    let (q, qd, _) = random_state(&mut r, &m);
+    let kin = forward(&m, &q);
+    assert_eq!(mass_matrix(&m, &kin), general::mass_matrix(&m, &kin));
+    assert_eq!(mass_matrix_at(&m, &q), general::mass_matrix(&m, &kin));
+    assert_eq!(
+        coriolis_matrix(&m, &kin, &qd),
+        general::coriolis_matrix(&m, &kin, &qd)
+    );
+    assert_eq!(gravity_at(&m, &q), general::gravity(&m, &kin));
+    // And the identities still hold there: RNEA equals the general Lagrangian form.
+    let qdd = Joints::new(0.3, -1.0, 2.0, 0.5);
+    let tau = general::lagrangian(&m, &kin, &qd).torques(&qd, &qdd);
+    assert_close(
+        "RNEA",
+        rnea(&m, &q, &qd, &qdd).as_slice(),
+        tau.as_slice(),
+        1e-12,
+        0.0,
+    );
+}

@@ -1,0 +1,357 @@
+//! The Lagrangian terms of arms in the closed-form family (a base joint with twist
+//! `alpha1 = +-pi/2`, then three parallel joints with `alpha = d = 0`, as the DTU arm),
+//! computed in frame 1, the plane the last three joints move in.
+//!
+//! D, C and g do not depend on the base angle q1 (the whole arm turns rigidly about z0), and
+//! every quantity they are made of is a dot or cross product, unchanged when all vectors
+//! are expressed in frame 1 instead of the base frame. There the joint axes 2..4 are all
+//! `e_z`, the base axis is the constant `(0, s, 0)` (`s = sin alpha1`), the links turn by
+//! the plane angles `phi2 = theta2`, `phi3 = theta2 + theta3`, `phi4 = theta2 + theta3 +
+//! theta4`, and the CoM Jacobian columns of joints 2..4 lie in the plane. Each entry of D
+//! becomes a short closed form in the centres of mass and three components of each rotated
+//! inertia, and its partial derivatives (for the Christoffel symbols) follow from
+//! `d p / d theta_k = e_z x (p - o_k)` and `d phi / d theta_k = 1`. Only the sines and
+//! cosines of the three plane angles are needed (none of q1 unless gravity has a horizontal
+//! component).
+//!
+//! [`crate::dynamics::general`] computes the same terms for any DH chain; tests hold the two
+//! to rounding on random models of the family.
+
+use core::f64::consts::FRAC_PI_2;
+
+use nalgebra::{Matrix4, Vector3};
+
+use crate::fk::Kinematics;
+use crate::math::sin_cos;
+use crate::model::{ArmModel, Joints};
+
+/// The geometry of a model of the family; `None` from [`Family::of`] for other models.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Family {
+    /// `sin alpha1`, +-1.
+    s: f64,
+    a1: f64,
+    /// a2, a3 (a4 is not needed: the last origin carries no joint).
+    a: [f64; 2],
+}
+
+impl Family {
+    #[inline]
+    pub(crate) fn of(model: &ArmModel) -> Option<Family> {
+        let dh = &model.dh;
+        let s = if dh[0].alpha == FRAC_PI_2 {
+            1.0
+        } else if dh[0].alpha == -FRAC_PI_2 {
+            -1.0
+        } else {
+            return None;
+        };
+        if dh[1..].iter().any(|r| r.alpha != 0.0 || r.d != 0.0) {
+            return None;
+        }
+        Some(Family {
+            s,
+            a1: dh[0].a,
+            a: [dh[1].a, dh[2].a],
+        })
+    }
+}
+
+/// Cosines and sines of the plane angles phi2, phi3, phi4 (the rotations of frames 2..4
+/// about z1, relative to frame 1).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PlaneAngles {
+    c: [f64; 3],
+    s: [f64; 3],
+}
+
+impl PlaneAngles {
+    /// From the joint angles (three `sin_cos` calls).
+    #[inline]
+    pub(crate) fn from_q(model: &ArmModel, q: &Joints) -> PlaneAngles {
+        let mut phi = 0.0;
+        let mut c = [0.0; 3];
+        let mut s = [0.0; 3];
+        for k in 0..3 {
+            phi += q[k + 1] + model.dh[k + 1].theta_offset;
+            (s[k], c[k]) = sin_cos(phi);
+        }
+        PlaneAngles { c, s }
+    }
+
+    /// From the joints' sines and cosines (offsets included), by angle addition.
+    #[inline]
+    pub(crate) fn from_joint_trig(t: &[(f64, f64); 4]) -> PlaneAngles {
+        let mut c = [0.0; 3];
+        let mut s = [0.0; 3];
+        (s[0], c[0]) = t[1];
+        for k in 1..3 {
+            let (sk, ck) = t[k + 1];
+            c[k] = c[k - 1] * ck - s[k - 1] * sk;
+            s[k] = s[k - 1] * ck + c[k - 1] * sk;
+        }
+        PlaneAngles { c, s }
+    }
+
+    /// From computed frames: `cos phi_i = x1 . x_i`, `sin phi_i = y1 . x_i`.
+    #[inline]
+    pub(crate) fn from_kinematics(kin: &Kinematics) -> PlaneAngles {
+        let r1 = kin.frames[1].rotation.matrix();
+        let x1 = r1.column(0);
+        let y1 = r1.column(1);
+        let mut c = [0.0; 3];
+        let mut s = [0.0; 3];
+        for k in 0..3 {
+            let xi = kin.frames[k + 2].rotation.matrix().column(0);
+            c[k] = x1.dot(&xi);
+            s[k] = y1.dot(&xi);
+        }
+        PlaneAngles { c, s }
+    }
+}
+
+/// The components of a link's inertia tensor about its CoM, in frame 1 axes, that the
+/// terms use.
+#[derive(Clone, Copy, Default)]
+struct PlaneInertia {
+    xy: f64,
+    xz: f64,
+    yy: f64,
+    yz: f64,
+    zz: f64,
+}
+
+/// Every link's CoM (frame 1), its levers and rotated inertia.
+#[derive(Clone, Copy)]
+struct Terms {
+    /// CoM x + a1 (distance from the base axis along x1) and z of each link.
+    px_a1: [f64; 4],
+    pz: [f64; 4],
+    /// `r[l][j]`: in-plane vector from the origin of frame j (on joint j+1's axis) to link
+    /// l's CoM, for 1 <= j <= l.
+    r: [[[f64; 2]; 4]; 4],
+    inertia: [PlaneInertia; 4],
+    mass: [f64; 4],
+}
+
+/// The origins o1 = 0, o2, o3 and frame 4's, in the plane (`o[k]` is frame k+1's).
+#[inline(always)]
+fn origins(f: &Family, model: &ArmModel, a: &PlaneAngles) -> [[f64; 2]; 4] {
+    let mut o = [[0.0; 2]; 4];
+    for k in 0..2 {
+        o[k + 1] = [o[k][0] + f.a[k] * a.c[k], o[k][1] + f.a[k] * a.s[k]];
+    }
+    let last = model.dh[3].a;
+    o[3] = [o[2][0] + last * a.c[2], o[2][1] + last * a.s[2]];
+    o
+}
+
+/// Link l's CoM in the plane (x, y; its z is the CoM's own z).
+#[inline(always)]
+fn centre(model: &ArmModel, a: &PlaneAngles, o: &[[f64; 2]; 4], l: usize) -> (f64, f64) {
+    let (c, s) = if l == 0 {
+        (1.0, 0.0)
+    } else {
+        (a.c[l - 1], a.s[l - 1])
+    };
+    let com = &model.links[l].com;
+    (
+        o[l][0] + c * com.x - s * com.y,
+        o[l][1] + s * com.x + c * com.y,
+    )
+}
+
+#[inline(always)]
+fn terms(f: &Family, model: &ArmModel, a: &PlaneAngles) -> Terms {
+    let o = origins(f, model, a);
+    let mut t = Terms {
+        px_a1: [0.0; 4],
+        pz: [0.0; 4],
+        r: [[[0.0; 2]; 4]; 4],
+        inertia: [PlaneInertia::default(); 4],
+        mass: [0.0; 4],
+    };
+    for l in 0..4 {
+        let link = &model.links[l];
+        let (c, s) = if l == 0 {
+            (1.0, 0.0)
+        } else {
+            (a.c[l - 1], a.s[l - 1])
+        };
+        let (px, py) = centre(model, a, &o, l);
+        t.px_a1[l] = px + f.a1;
+        t.pz[l] = link.com.z;
+        for j in 1..=l {
+            let oj = if j == 1 { [0.0, 0.0] } else { o[j - 1] };
+            t.r[l][j] = [px - oj[0], py - oj[1]];
+        }
+        let i = &link.inertia;
+        let (ixx, iyy, ixy) = (i[(0, 0)], i[(1, 1)], 0.5 * (i[(0, 1)] + i[(1, 0)]));
+        let (ixz, iyz) = (0.5 * (i[(0, 2)] + i[(2, 0)]), 0.5 * (i[(1, 2)] + i[(2, 1)]));
+        let (cc, ss, cs) = (c * c, s * s, c * s);
+        t.inertia[l] = PlaneInertia {
+            xy: cs * (ixx - iyy) + (cc - ss) * ixy,
+            xz: c * ixz - s * iyz,
+            yy: ss * ixx + 2.0 * cs * ixy + cc * iyy,
+            yz: s * ixz + c * iyz,
+            zz: i[(2, 2)],
+        };
+        t.mass[l] = link.mass;
+    }
+    t
+}
+
+#[inline]
+fn dot2(a: &[f64; 2], b: &[f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// `a_x b_y - a_y b_x = (e_z x a) . b`.
+#[inline]
+fn cross2(a: &[f64; 2], b: &[f64; 2]) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+#[inline]
+fn upper_to_matrix(u: &[[f64; 4]; 4]) -> Matrix4<f64> {
+    Matrix4::from_fn(|a, b| if a <= b { u[a][b] } else { u[b][a] })
+}
+
+/// The upper triangle of D: link l adds
+/// `D11 = m ((px + a1)^2 + pz^2) + Iyy`, `D1j = s (Iyz - m pz r_j,y)`,
+/// `Djk = m r_j . r_k + Izz` (j, k >= 2).
+#[inline]
+fn mass_upper(f: &Family, t: &Terms) -> [[f64; 4]; 4] {
+    let mut d = [[0.0; 4]; 4];
+    for l in 0..4 {
+        let m = t.mass[l];
+        let i = &t.inertia[l];
+        let r = &t.r[l];
+        d[0][0] += m * (t.px_a1[l] * t.px_a1[l] + t.pz[l] * t.pz[l]) + i.yy;
+        for j in 1..=l {
+            d[0][j] += f.s * (i.yz - m * t.pz[l] * r[j][1]);
+            for k in j..=l {
+                d[j][k] += m * dot2(&r[j], &r[k]) + i.zz;
+            }
+        }
+    }
+    d
+}
+
+/// `dD/dtheta_k` for k = 2..4 (index k - 1 here; `dD/dq1 = 0`), upper triangles.
+/// With `d p / d theta_k = e_z x r_k` and `d r_j / d theta_k = e_z x r_max(j,k)`:
+/// `dD11 = 2 (Ixy - m (px + a1) r_k,y)`, `dD1j = s (Ixz - m pz r_max(j,k),x)`,
+/// `dDjl = m ((e_z x r_max(j,k)) . r_l + r_j . (e_z x r_max(l,k)))`.
+#[inline]
+fn mass_derivatives_upper(f: &Family, t: &Terms) -> [[[f64; 4]; 4]; 3] {
+    let mut dd = [[[0.0; 4]; 4]; 3];
+    for l in 1..4 {
+        let m = t.mass[l];
+        let i = &t.inertia[l];
+        let r = &t.r[l];
+        for k in 1..=l {
+            let dk = &mut dd[k - 1];
+            dk[0][0] += 2.0 * (i.xy - m * t.px_a1[l] * r[k][1]);
+            for j in 1..=l {
+                let rjk = &r[j.max(k)];
+                dk[0][j] += f.s * (i.xz - m * t.pz[l] * rjk[0]);
+                for n in j..=l {
+                    dk[j][n] += m * (cross2(rjk, &r[n]) + cross2(&r[n.max(k)], &r[j]));
+                }
+            }
+        }
+    }
+    dd
+}
+
+/// D(q), kg m^2.
+#[inline]
+pub(crate) fn mass_matrix(f: &Family, model: &ArmModel, a: &PlaneAngles) -> Matrix4<f64> {
+    upper_to_matrix(&mass_upper(f, &terms(f, model, a)))
+}
+
+/// The Christoffel form `c_kj = 1/2 sum_i (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) q'_i`
+/// from the analytic derivatives, contracted with q' first:
+/// `C = 1/2 (D' + H - H^T)` with `D' = sum_i dD/dq_i q'_i`, `H[k][j] = (dD/dq_j q')_k`.
+#[inline]
+fn coriolis_of(dd: &[[[f64; 4]; 4]; 3], qd: &Joints) -> Matrix4<f64> {
+    let full: [Matrix4<f64>; 3] = core::array::from_fn(|k| upper_to_matrix(&dd[k]));
+    let mut ddot = Matrix4::zeros();
+    let mut h = Matrix4::zeros();
+    for k in 0..3 {
+        ddot += full[k] * qd[k + 1];
+        h.set_column(k + 1, &(full[k] * qd));
+    }
+    (ddot + h - h.transpose()) * 0.5
+}
+
+/// C(q, q'), N m s.
+#[inline]
+pub(crate) fn coriolis_matrix(
+    f: &Family,
+    model: &ArmModel,
+    a: &PlaneAngles,
+    qd: &Joints,
+) -> Matrix4<f64> {
+    coriolis_of(&mass_derivatives_upper(f, &terms(f, model, a)), qd)
+}
+
+/// Gravity in frame 1: `R01^T gravity`. Needs q1 only for a horizontal component.
+#[inline]
+fn plane_gravity(f: &Family, model: &ArmModel, q1: f64) -> Vector3<f64> {
+    let g = &model.gravity;
+    let (u, v) = if g.x == 0.0 && g.y == 0.0 {
+        (0.0, 0.0)
+    } else {
+        let (s1, c1) = sin_cos(q1 + model.dh[0].theta_offset);
+        (c1 * g.x + s1 * g.y, c1 * g.y - s1 * g.x)
+    };
+    // Rx(alpha1)^T (u, v, gz) with cos alpha1 = 0.
+    Vector3::new(u, f.s * g.z, -f.s * v)
+}
+
+/// `g_j = -z_j . (W_j x gravity)` with `W_j = sum_{l >= j} m_l (p_l - o_j)`, in frame 1:
+/// for joints 2..4 the in-plane components of the mass moments, accumulated from the tip.
+#[inline]
+pub(crate) fn gravity(f: &Family, model: &ArmModel, a: &PlaneAngles, q1: f64) -> Joints {
+    let gp = plane_gravity(f, model, q1);
+    let o = origins(f, model, a);
+    let mut tau = Joints::zeros();
+    let (mut sx, mut sy, mut mass) = (0.0, 0.0, 0.0);
+    for j in (1..4).rev() {
+        let m = model.links[j].mass;
+        let (px, py) = centre(model, a, &o, j);
+        sx += m * px;
+        sy += m * py;
+        mass += m;
+        let (wx, wy) = (sx - mass * o[j - 1][0], sy - mass * o[j - 1][1]);
+        tau[j] = wy * gp.x - wx * gp.y;
+    }
+    // Joint 1 about z0 = (0, s, 0) through (-a1, ., 0): only a horizontal gravity component
+    // acts on it.
+    if gp.x != 0.0 || gp.z != 0.0 {
+        let m0 = model.links[0].mass;
+        let (px0, _) = centre(model, a, &o, 0);
+        let w0x = sx + m0 * px0 + (mass + m0) * f.a1;
+        let w0z = model.links.iter().map(|l| l.mass * l.com.z).sum::<f64>();
+        tau[0] = -f.s * (w0z * gp.x - w0x * gp.z);
+    }
+    tau
+}
+
+/// D, C and g sharing one pass over the links.
+#[inline]
+pub(crate) fn lagrangian(
+    f: &Family,
+    model: &ArmModel,
+    a: &PlaneAngles,
+    q: &Joints,
+    qd: &Joints,
+) -> (Matrix4<f64>, Matrix4<f64>, Joints) {
+    let t = terms(f, model, a);
+    (
+        upper_to_matrix(&mass_upper(f, &t)),
+        coriolis_of(&mass_derivatives_upper(f, &t), qd),
+        gravity(f, model, a, q[0]),
+    )
+}
