@@ -10,7 +10,7 @@ use arm_core::dynamics::{
     coriolis_matrix_at, forward_dynamics, gravity, gravity_at, lagrangian_at, mass_matrix,
     mass_matrix_at,
 };
-use arm_core::plan::{DefaultPlan, Interpolant, PlanConfig, plan};
+use arm_core::plan::{CirclePlan, DefaultPlan, Interpolant, PlanConfig, plan, plan_into};
 use arm_core::rnea::rnea;
 use arm_core::trajectory::{Quintic, State};
 use arm_core::{ArmModel, Joints, forward};
@@ -140,7 +140,14 @@ fn bench(c: &mut Criterion) {
     });
     let cfg = PlanConfig::default();
     c.bench_function("circle_plan_default", |b| {
-        b.iter(|| plan::<37, 100>(black_box(&m), black_box(&cfg)).map(|p: DefaultPlan| p.deviation))
+        b.iter(|| {
+            let p: Result<DefaultPlan, _> = plan(black_box(&m), black_box(&cfg));
+            p.as_ref().map(|p| p.deviation).ok()
+        })
+    });
+    let mut reused: Box<DefaultPlan> = Box::new(CirclePlan::empty(&cfg));
+    c.bench_function("circle_plan_default_into_reused", |b| {
+        b.iter(|| plan_into(black_box(&m), black_box(&cfg), &mut reused).map(|()| reused.deviation))
     });
     let spline = PlanConfig {
         knots: 21,
@@ -150,7 +157,8 @@ fn bench(c: &mut Criterion) {
     };
     c.bench_function("circle_plan_joint_spline_21", |b| {
         b.iter(|| {
-            plan::<37, 100>(black_box(&m), black_box(&spline)).map(|p: DefaultPlan| p.deviation)
+            let p: Result<DefaultPlan, _> = plan(black_box(&m), black_box(&spline));
+            p.as_ref().map(|p| p.deviation).ok()
         })
     });
 }

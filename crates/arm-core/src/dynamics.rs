@@ -23,7 +23,7 @@ use crate::error::{Error, check_finite};
 use crate::fk::{Kinematics, forward};
 use crate::model::{ArmModel, Joints};
 use crate::planar::{self, Family, PlaneAngles};
-use crate::rnea::{joint_trig, rnea, rnea_trig};
+use crate::rnea::{dynamics_trig, rnea, rnea_trig};
 
 /// The 4x4 mass (inertia) matrix D(q), kg m^2; symmetric positive definite.
 pub type MassMatrix = Matrix4<f64>;
@@ -520,7 +520,7 @@ pub fn forward_dynamics(
     check_finite(qd.as_slice(), "joint velocities")?;
     check_finite(tau.as_slice(), "joint torques")?;
     // One set of sines and cosines serves both D and the bias.
-    let trig = joint_trig(model, q, &model.gravity);
+    let trig = dynamics_trig(model, q, &model.gravity);
     let d = match Family::of(model) {
         Some(f) => planar::mass_matrix(&f, model, &PlaneAngles::from_joint_trig(&trig)),
         None => mass_matrix_general(model, &forward(model, q)),

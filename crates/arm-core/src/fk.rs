@@ -8,7 +8,12 @@ use nalgebra::{Matrix3, Rotation3, Translation3};
 #[inline]
 #[must_use]
 pub fn dh_transform(row: &DhRow, q: f64) -> Pose {
-    let (st, ct) = sin_cos(q + row.theta_offset);
+    dh_transform_trig(row, sin_cos(q + row.theta_offset))
+}
+
+/// [`dh_transform`] with `(sin, cos)` of the joint angle (offset included) given.
+#[inline]
+fn dh_transform_trig(row: &DhRow, (st, ct): (f64, f64)) -> Pose {
     let (sa, ca) = sin_cos_exact(row.alpha);
     let r = Matrix3::new(
         ct,
@@ -78,13 +83,28 @@ impl Kinematics {
     }
 }
 
+/// `(sin, cos)` of each joint angle, offsets included.
+pub(crate) type JointTrig = [(f64, f64); 4];
+
+/// The sines and cosines of all four joint angles (offsets included).
+#[inline]
+pub(crate) fn joint_trig(model: &ArmModel, q: &Joints) -> JointTrig {
+    core::array::from_fn(|i| sin_cos(q[i] + model.dh[i].theta_offset))
+}
+
 /// Forward kinematics of every frame.
 #[must_use]
 pub fn forward(model: &ArmModel, q: &Joints) -> Kinematics {
+    forward_trig(model, q, &joint_trig(model, q))
+}
+
+/// [`forward`] with the joints' sines and cosines given (shared with the dynamics).
+#[inline]
+pub(crate) fn forward_trig(model: &ArmModel, q: &Joints, trig: &JointTrig) -> Kinematics {
     let mut frames = [Pose::identity(); 5];
-    frames[1] = dh_transform(&model.dh[0], q[0]);
+    frames[1] = dh_transform_trig(&model.dh[0], trig[0]);
     for i in 1..4 {
-        frames[i + 1] = compose_dh(&frames[i], &model.dh[i], q[i]);
+        frames[i + 1] = compose_dh(&frames[i], &model.dh[i], trig[i]);
     }
     Kinematics { q: *q, frames }
 }
@@ -93,8 +113,7 @@ pub fn forward(model: &ArmModel, q: &Joints) -> Kinematics {
 /// mixes only its first two columns, and the twist only the last two, which is about half
 /// the work of a general product (and exact for a zero twist).
 #[inline(always)]
-fn compose_dh(parent: &Pose, row: &DhRow, q: f64) -> Pose {
-    let (st, ct) = sin_cos(q + row.theta_offset);
+fn compose_dh(parent: &Pose, row: &DhRow, (st, ct): (f64, f64)) -> Pose {
     let r = parent.rotation.matrix();
     let x = [r[(0, 0)], r[(1, 0)], r[(2, 0)]];
     let y = [r[(0, 1)], r[(1, 1)], r[(2, 1)]];
@@ -127,7 +146,7 @@ fn compose_dh(parent: &Pose, row: &DhRow, q: f64) -> Pose {
 fn frame4(model: &ArmModel, q: &Joints) -> Pose {
     let mut t = dh_transform(&model.dh[0], q[0]);
     for i in 1..4 {
-        t = compose_dh(&t, &model.dh[i], q[i]);
+        t = compose_dh(&t, &model.dh[i], sin_cos(q[i] + model.dh[i].theta_offset));
     }
     t
 }

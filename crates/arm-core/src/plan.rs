@@ -9,17 +9,17 @@
 //! assert!(p.deviation.max > 1e-3 && p.deviation.max < 5e-3);
 //! ```
 
-use nalgebra::{Vector3, Vector4};
+use nalgebra::{Matrix3, Vector3};
 
 use crate::circle::{Circle, circle_configurations};
 use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
 use crate::error::{Error, check_finite};
-use crate::fk::{Kinematics, forward};
+use crate::fk::{Kinematics, forward, forward_trig, joint_trig};
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
-use crate::jacobian::{Jacobian, condition_from, jacobian_stylus};
+use crate::jacobian::{Jacobian, jacobian_stylus};
 use crate::math::sqrt;
 use crate::model::{ArmModel, Joints};
-use crate::rnea::rnea;
+use crate::rnea::rnea_trig;
 use crate::trajectory::{
     CubicSpline, JointState, QuinticTrajectory, SplineEnds, State, TaskSolver, TipKnot, joint_knots,
 };
@@ -160,49 +160,104 @@ impl PlanConfig {
 /// this arm's condition numbers of about 350).
 pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
     check_finite(j.as_slice(), "Jacobian")?;
-    let mut jm = *j;
-    for c in 0..4 {
-        for r in 0..3 {
-            jm[(r, c)] *= 1000.0;
-        }
-    }
-    let g = jm.tr_mul(&jm);
-    let scale = g.diagonal().max();
-    let off = g[(0, 1)].abs().max(g[(0, 2)].abs()).max(g[(0, 3)].abs());
-    let (lo, hi) = if off <= 1e-13 * scale {
-        let (l, h) = sym3_extreme_eigenvalues(&g.fixed_view::<3, 3>(1, 1).into_owned());
-        (l.min(g[(0, 0)]), h.max(g[(0, 0)]))
+    // The Gram matrix of J with its linear rows in mm: 1e6 Jv_a . Jv_b + Jw_a . Jw_b.
+    let gram = |a: usize, b: usize| {
+        let lin = j[(0, a)] * j[(0, b)] + j[(1, a)] * j[(1, b)] + j[(2, a)] * j[(2, b)];
+        let ang = j[(3, a)] * j[(3, b)] + j[(4, a)] * j[(4, b)] + j[(5, a)] * j[(5, b)];
+        1.0e6 * lin + ang
+    };
+    let g00 = gram(0, 0);
+    let block = Matrix3::new(
+        gram(1, 1),
+        gram(1, 2),
+        gram(1, 3),
+        0.0,
+        gram(2, 2),
+        gram(2, 3),
+        0.0,
+        0.0,
+        gram(3, 3),
+    );
+    let block = Matrix3::from_fn(|r, c| if r <= c { block[(r, c)] } else { block[(c, r)] });
+    let scale = g00.max(block.diagonal().max());
+    let off = [gram(0, 1), gram(0, 2), gram(0, 3)];
+    let (lo, hi) = if off.iter().all(|x| x.abs() <= 1e-13 * scale) {
+        let (l, h) = sym3_extreme_eigenvalues(&block);
+        (l.min(g00), h.max(g00))
     } else {
+        let g = nalgebra::Matrix4::from_fn(|r, c| gram(r, c));
         let eig = g.symmetric_eigenvalues();
         (eig.min(), eig.max())
     };
-    let s = Vector4::new(sqrt(hi), 0.0, 0.0, sqrt(lo.max(0.0)));
-    Ok((condition_from(&s), s[3]))
+    let lo = lo.max(0.0);
+    // cond = sqrt(hi / lo): one root instead of two before the division.
+    let condition = if lo > 0.0 {
+        sqrt(hi / lo)
+    } else {
+        f64::INFINITY
+    };
+    Ok((condition, sqrt(lo)))
 }
 
-/// Smallest and largest eigenvalue of a symmetric positive semi-definite 3x3 matrix: the
-/// largest by the trigonometric closed form (well separated, so accurate), the other two
-/// from the trace and the determinant (their product), the smaller in a cancellation-free
-/// form.
-fn sym3_extreme_eigenvalues(a: &nalgebra::Matrix3<f64>) -> (f64, f64) {
+/// Smallest and largest eigenvalue of a symmetric positive semi-definite 3x3 matrix, from
+/// its characteristic polynomial `p(x) = x^3 - t x^2 + s x - d`: the smallest root by
+/// Newton's method from 0 (p is increasing and concave below it, so the iterates rise
+/// monotonically onto it; two steps after the first when it is well separated, as for a
+/// Jacobian's Gram matrix), the largest from the remaining quadratic. A smallest root that
+/// is nearly repeated (slow convergence) goes to the trigonometric closed form instead.
+fn sym3_extreme_eigenvalues(a: &Matrix3<f64>) -> (f64, f64) {
+    let t = a.trace();
+    let s = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(0, 1)] + a[(0, 0)] * a[(2, 2)]
+        - a[(0, 2)] * a[(0, 2)]
+        + a[(1, 1)] * a[(2, 2)]
+        - a[(1, 2)] * a[(1, 2)];
+    let d = a.determinant();
+    if d <= 0.0 || s <= 0.0 {
+        // Singular (or rank <= 1): the smallest eigenvalue is 0.
+        return (0.0, sym3_largest_eigenvalue(a));
+    }
+    // The first Newton step from 0 is d / s.
+    let mut x = d / s;
+    for _ in 0..8 {
+        let p = ((x - t) * x + s) * x - d;
+        let dp = (3.0 * x - 2.0 * t) * x + s;
+        if dp <= 0.0 {
+            break;
+        }
+        let step = -p / dp;
+        x += step;
+        // Within eight steps a step this small means quadratic convergence (a nearly
+        // repeated root converges linearly, halving its steps, and ends in the fallback):
+        // the error left is about step^2 / x, below the rounding of x.
+        if step <= 1e-8 * x {
+            // The other two: their sum and product, the larger without cancellation.
+            let u = t - x;
+            let v = d / x;
+            let hi = 0.5 * (u + sqrt((u * u - 4.0 * v).max(0.0)));
+            return (x, hi);
+        }
+    }
+    let hi = sym3_largest_eigenvalue(a);
+    let sum = t - hi;
+    let prod = if hi > 0.0 { d / hi } else { 0.0 };
+    let disc = sqrt((sum * sum - 4.0 * prod).max(0.0));
+    let big = 0.5 * (sum + disc);
+    (if big > 0.0 { prod / big } else { 0.0 }, hi)
+}
+
+/// The largest eigenvalue of a symmetric 3x3 matrix by the trigonometric closed form.
+fn sym3_largest_eigenvalue(a: &Matrix3<f64>) -> f64 {
     let p1 = a[(0, 1)] * a[(0, 1)] + a[(0, 2)] * a[(0, 2)] + a[(1, 2)] * a[(1, 2)];
     let q = a.trace() / 3.0;
     let d = a.diagonal().add_scalar(-q);
     let p2 = d.norm_squared() + 2.0 * p1;
     if p2 <= 0.0 {
-        return (q, q);
+        return q;
     }
     let p = sqrt(p2 / 6.0);
-    let b = (a - nalgebra::Matrix3::identity() * q) / p;
+    let b = (a - Matrix3::identity() * q) / p;
     let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
-    let hi = q + 2.0 * p * libm::cos(libm::acos(r) / 3.0);
-    // the other two: sum s = trace - hi, product pr = det / hi
-    let s = a.trace() - hi;
-    let pr = if hi > 0.0 { a.determinant() / hi } else { 0.0 };
-    let disc = sqrt((s * s - 4.0 * pr).max(0.0));
-    let big = 0.5 * (s + disc);
-    let lo = if big > 0.0 { pr / big } else { 0.0 };
-    (lo, hi)
+    q + 2.0 * p * libm::cos(libm::acos(r) / 3.0)
 }
 
 /// Distance (m) from a point to a circle: the in-plane radial miss and the out-of-plane
@@ -470,6 +525,49 @@ pub fn plan<const K: usize, const S: usize>(
     model: &ArmModel,
     cfg: &PlanConfig,
 ) -> Result<CirclePlan<K, S>, Error> {
+    // Built where it is returned: the plan is tens of kilobytes, not worth copying.
+    let mut res = Ok(CirclePlan::empty(cfg));
+    if let Ok(out) = &mut res
+        && let Err(e) = plan_into(model, cfg, out)
+    {
+        res = Err(e);
+    }
+    res
+}
+
+impl<const K: usize, const S: usize> CirclePlan<K, S> {
+    /// A plan with no configurations, knots or samples, to fill with [`plan_into`].
+    #[must_use]
+    pub fn empty(cfg: &PlanConfig) -> Self {
+        CirclePlan {
+            config: *cfg,
+            configs: [ZERO_CONFIG; K],
+            n_configs: 0,
+            knots: [ZERO_STATE; K],
+            n_knots: 0,
+            path: JointPath::ExactCircle(QuinticTrajectory::empty()),
+            samples: [ZERO_SAMPLE; S],
+            n_samples: 0,
+            deviation: Deviation::default(),
+            circle_conditioning: Conditioning::new(),
+            path_conditioning: Conditioning::new(),
+            torques: torque_peaks(&[], 0.0),
+        }
+    }
+}
+
+/// [`plan`] into a plan the caller owns (a `CirclePlan` is tens of kilobytes: reuse one
+/// across calls, e.g. on the heap, without copying it). On an error `out` is left with no
+/// configurations, knots or samples.
+pub fn plan_into<const K: usize, const S: usize>(
+    model: &ArmModel,
+    cfg: &PlanConfig,
+    out: &mut CirclePlan<K, S>,
+) -> Result<(), Error> {
+    out.config = *cfg;
+    out.n_configs = 0;
+    out.n_knots = 0;
+    out.n_samples = 0;
     model.validate()?;
     cfg.validate()?;
     capacity(cfg.configurations, K)?;
@@ -481,9 +579,8 @@ pub fn plan<const K: usize, const S: usize>(
     let mut qs = [Joints::zeros(); K];
     let nc = cfg.configurations;
     circle_configurations(model, circle, cfg.pitch, cfg.branch, &mut qs[..nc])?;
-    let mut configs = [ZERO_CONFIG; K];
     let mut circle_conditioning = Conditioning::new();
-    for (j, (slot, q)) in configs.iter_mut().zip(qs.iter()).take(nc).enumerate() {
+    for (j, (slot, q)) in out.configs.iter_mut().zip(qs.iter()).take(nc).enumerate() {
         let kin = forward(model, q);
         let jac = jacobian_stylus(model, &kin);
         let (condition, sigma_min) = condition_mm(&jac).map_err(|e| e.at(j))?;
@@ -524,12 +621,12 @@ pub fn plan<const K: usize, const S: usize>(
             qdd: nalgebra::Vector1::zeros(),
         };
     }
-    let mut knots = [ZERO_STATE; K];
+    let knots = &mut out.knots;
     joint_knots(model, &tip_knots[..nk], cfg.branch, &mut knots[..nk])?;
 
     let step = Circle::sample_angle(1, nk);
     let law = || QuinticTrajectory::<K, 1>::through(&phi_knots[..nk], cfg.segment_time);
-    let path = match cfg.interpolant {
+    out.path = match cfg.interpolant {
         Interpolant::Quintic => {
             JointPath::Quintic(QuinticTrajectory::through(&knots[..nk], cfg.segment_time)?)
         }
@@ -565,19 +662,16 @@ pub fn plan<const K: usize, const S: usize>(
 
     // Samples (problems 7, 8, 10).
     let ns = cfg.samples;
+    let path = &out.path;
     let total = path.duration();
-    let mut samples = [ZERO_SAMPLE; S];
     let mut path_conditioning = Conditioning::new();
     let mut deviation = Deviation::default();
     let mut sum_sq = 0.0;
     let mut prev_q = knots[0].q;
-    for (i, slot) in samples.iter_mut().take(ns).enumerate() {
+    for (i, slot) in out.samples.iter_mut().take(ns).enumerate() {
         let t = total * (i as f64) / ((ns - 1) as f64);
-        let (state, kin) = match &path {
-            JointPath::Quintic(traj) => {
-                let s = traj.eval(t);
-                (s, forward(model, &s.q))
-            }
+        let (state, solved) = match path {
+            JointPath::Quintic(traj) => (traj.eval(t), None),
             JointPath::JointSpline(sp, law) => {
                 let phi = law.eval(t);
                 let g = sp.eval(phi.q[0]);
@@ -587,7 +681,7 @@ pub fn plan<const K: usize, const S: usize>(
                     qd: g.qd * pd,
                     qdd: g.qdd * (pd * pd) + g.qd * pdd,
                 };
-                (s, forward(model, &s.q))
+                (s, None)
             }
             JointPath::TaskSpline(sp, law) => {
                 let phi = law.eval(t);
@@ -598,7 +692,8 @@ pub fn plan<const K: usize, const S: usize>(
                     qd: g.qd * pd,
                     qdd: g.qdd * (pd * pd) + g.qd * pdd,
                 };
-                task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?
+                let (s, k) = task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?;
+                (s, Some(k))
             }
             JointPath::ExactCircle(law) => {
                 let phi = law.eval(t);
@@ -608,11 +703,17 @@ pub fn plan<const K: usize, const S: usize>(
                     qd: circle.tangent(p) * pd,
                     qdd: circle.tangent(p) * pdd + circle.curvature_vector(p) * (pd * pd),
                 };
-                task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?
+                let (s, k) = task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?;
+                (s, Some(k))
             }
         };
+        // One set of sines and cosines serves the kinematics and the dynamics.
+        let trig = joint_trig(model, &state.q);
+        let kin = solved.unwrap_or_else(|| forward_trig(model, &state.q, &trig));
         prev_q = state.q;
-        let tip = kin.stylus(model).translation.vector;
+        // The stylus tip: frame 4 applied to the tool's origin.
+        let tip = kin.tip() * nalgebra::Point3::from(model.tool.translation.vector);
+        let tip = tip.coords;
         let dev = circle_distance(circle, &tip);
         sum_sq += dev * dev;
         if dev > deviation.max {
@@ -629,28 +730,20 @@ pub fn plan<const K: usize, const S: usize>(
             deviation: dev,
             condition,
             sigma_min,
-            tau: rnea(model, &state.q, &state.qd, &state.qdd),
+            tau: rnea_trig(model, &trig, &state.qd, &state.qdd, &model.gravity),
             tau_gravity: gravity(model, &kin),
             tau_payload: payload_torques(model, &jac, cfg.payload),
         };
     }
     deviation.rms = sqrt(sum_sq / ns as f64);
-    let torques = torque_peaks(&samples[..ns], cfg.stall_torque);
-
-    Ok(CirclePlan {
-        config: *cfg,
-        configs,
-        n_configs: nc,
-        knots,
-        n_knots: nk,
-        path,
-        samples,
-        n_samples: ns,
-        deviation,
-        circle_conditioning,
-        path_conditioning,
-        torques,
-    })
+    out.torques = torque_peaks(&out.samples[..ns], cfg.stall_torque);
+    out.deviation = deviation;
+    out.circle_conditioning = circle_conditioning;
+    out.path_conditioning = path_conditioning;
+    out.n_configs = nc;
+    out.n_knots = nk;
+    out.n_samples = ns;
+    Ok(())
 }
 
 /// The joint state for a tip state (position, velocity, acceleration; m, m/s, m/s^2) at

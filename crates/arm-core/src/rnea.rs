@@ -13,6 +13,7 @@
 
 use nalgebra::Vector3;
 
+use crate::fk::JointTrig;
 use crate::math::{sin_cos, sin_cos_exact};
 use crate::model::{ArmModel, Joints};
 
@@ -33,14 +34,14 @@ pub fn rnea_with_gravity(
     qdd: &Joints,
     gravity: &Vector3<f64>,
 ) -> Joints {
-    rnea_trig(model, &joint_trig(model, q, gravity), qd, qdd, gravity)
+    rnea_trig(model, &dynamics_trig(model, q, gravity), qd, qdd, gravity)
 }
 
 /// `(sin, cos)` of every joint angle (offset included). The base angle only turns gravity
 /// into frame 1; with gravity along the base axis z0 it does not matter, and its sine and
 /// cosine are left at (0, 1) without calling `sin_cos`.
 #[inline]
-pub(crate) fn joint_trig(model: &ArmModel, q: &Joints, gravity: &Vector3<f64>) -> JointTrig {
+pub(crate) fn dynamics_trig(model: &ArmModel, q: &Joints, gravity: &Vector3<f64>) -> JointTrig {
     let mut t = [(0.0, 1.0); 4];
     let first = usize::from(gravity.x == 0.0 && gravity.y == 0.0);
     for i in first..4 {
@@ -48,9 +49,6 @@ pub(crate) fn joint_trig(model: &ArmModel, q: &Joints, gravity: &Vector3<f64>) -
     }
     t
 }
-
-/// `(sin, cos)` of each joint angle.
-pub(crate) type JointTrig = [(f64, f64); 4];
 
 /// `R^T v` for a DH rotation `R = Rz(theta) Rx(alpha)`: `Rx(-alpha) Rz(-theta) v`.
 #[inline(always)]

@@ -146,6 +146,20 @@ pub struct QuinticTrajectory<const N: usize, const D: usize = 4> {
 }
 
 impl<const N: usize, const D: usize> QuinticTrajectory<N, D> {
+    /// A trajectory of no segments (a placeholder; it evaluates to zero).
+    #[must_use]
+    pub fn empty() -> Self {
+        let zero = Quintic {
+            coeffs: [SVector::zeros(); 6],
+            duration: 0.0,
+        };
+        QuinticTrajectory {
+            segments: [zero; N],
+            len: 0,
+            segment_time: 0.0,
+        }
+    }
+
     /// Quintic segments between consecutive `knots`, `segment_time` seconds each. Needs
     /// 2..=N+1 knots.
     pub fn through(knots: &[State<D>], segment_time: f64) -> Result<Self, Error> {
@@ -205,6 +219,9 @@ impl<const N: usize, const D: usize> QuinticTrajectory<N, D> {
     #[inline]
     #[must_use]
     pub fn eval(&self, t: f64) -> State<D> {
+        if self.len == 0 {
+            return State::rest(SVector::zeros());
+        }
         let t = t.clamp(0.0, self.duration());
         let k = segment_index(t, self.segment_time, self.len);
         self.segments[k].eval(t - k as f64 * self.segment_time)

@@ -364,3 +364,87 @@ fn condition_numbers_match_an_svd() {
     let nan = arm_core::jacobian::Jacobian::repeat(f64::NAN);
     assert!(matches!(condition_mm(&nan), Err(Error::NonFinite { .. })));
 }
+
+#[test]
+fn condition_numbers_with_repeated_singular_values() {
+    use arm_core::jacobian::Jacobian;
+    use arm_core::plan::condition_mm;
+    use nalgebra::{Matrix3, Rotation3, Vector3};
+    use rand::Rng;
+    let mut r = crate::common::rng(302);
+    // A base column that decouples (linear only, 1 in mm units) and a 3x3 angular block
+    // R diag(sigma) with repeated and near-repeated singular values.
+    for sigmas in [
+        [1.0, 1.0, 1.0],
+        [1.0, 1.0, 2.0],
+        [0.5, 0.5 + 1e-9, 3.0],
+        [0.2, 3.0, 3.0],
+        [1e-4, 1.0, 1.0],
+        [0.0, 1.0, 2.0],
+    ] {
+        let rot = Rotation3::from_scaled_axis(Vector3::from_fn(|_, _| r.random_range(-2.0..2.0)));
+        let block: Matrix3<f64> = rot.matrix() * Matrix3::from_diagonal(&Vector3::from(sigmas));
+        let mut j = Jacobian::zeros();
+        j[(0, 0)] = 1e-3;
+        j.fixed_view_mut::<3, 3>(3, 1).copy_from(&block);
+        let (c, s) = condition_mm(&j).unwrap();
+        let lo = sigmas.iter().copied().fold(1.0, f64::min);
+        let hi = sigmas.iter().copied().fold(1.0, f64::max);
+        assert!(
+            (s - lo).abs() <= 1e-7 * hi,
+            "{sigmas:?}: sigma_min {s} vs {lo}"
+        );
+        if lo > 0.0 {
+            assert!(
+                (c - hi / lo).abs() <= 1e-6 * (hi / lo),
+                "{sigmas:?}: {c} vs {}",
+                hi / lo
+            );
+        } else {
+            assert!(c.is_infinite() || c > 1e6, "{sigmas:?}: {c}");
+        }
+    }
+}
+
+#[test]
+fn plan_into_a_reused_plan_equals_a_fresh_plan() {
+    use arm_core::plan::plan_into;
+    let m = ArmModel::dtu();
+    let first = PlanConfig::default();
+    let second = PlanConfig {
+        knots: 21,
+        segment_time: 0.4,
+        interpolant: Interpolant::JointSpline,
+        samples: 60,
+        ..PlanConfig::default()
+    };
+    let mut out: DefaultPlan = CirclePlan::empty(&first);
+    assert!(out.samples().is_empty() && out.knots().is_empty());
+    for cfg in [first, second, first] {
+        plan_into(&m, &cfg, &mut out).unwrap();
+        let fresh: DefaultPlan = plan(&m, &cfg).unwrap();
+        assert_eq!(out.samples(), fresh.samples());
+        assert_eq!(out.knots(), fresh.knots());
+        assert_eq!(out.configurations(), fresh.configurations());
+        assert_eq!(out.deviation, fresh.deviation);
+        assert_eq!(out.torques, fresh.torques);
+        assert_eq!(out.samples().len(), cfg.samples);
+    }
+    // A failed plan leaves nothing behind that could be mistaken for a result.
+    let bad = PlanConfig {
+        samples: 1000,
+        ..PlanConfig::default()
+    };
+    assert!(matches!(
+        plan_into(&m, &bad, &mut out),
+        Err(Error::Capacity { needed: 1000, .. })
+    ));
+    assert!(out.samples().is_empty() && out.configurations().is_empty());
+    // The empty plan's placeholder path evaluates without panicking.
+    let empty: DefaultPlan = CirclePlan::empty(&first);
+    if let arm_core::plan::JointPath::ExactCircle(law) = &empty.path {
+        assert_eq!(law.eval(1.0).q[0], 0.0);
+    } else {
+        panic!("the empty plan's path is a time law");
+    }
+}
