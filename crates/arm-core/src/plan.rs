@@ -185,7 +185,7 @@ pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
         let (l, h) = sym3_extreme_eigenvalues(&block);
         (l.min(g00), h.max(g00))
     } else {
-        let g = nalgebra::Matrix4::from_fn(|r, c| gram(r, c));
+        let g = nalgebra::Matrix4::from_fn(gram);
         let eig = g.symmetric_eigenvalues();
         (eig.min(), eig.max())
     };
