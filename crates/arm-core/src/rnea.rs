@@ -86,8 +86,9 @@ pub(crate) fn rnea_trig(
     // the vector from origin i-1 to origin i in frame i, and the link's net force and
     // moment.
     let mut twist = [(0.0, 1.0); 4];
-    let mut axis = [Vector3::zeros(); 4];
-    let mut r = [Vector3::zeros(); 4];
+    // Rows with alpha = d = 0 (joints parallel to the previous one) take short forms:
+    // axis e_z, origin offset (a, 0, 0), rotations about z only.
+    let mut parallel = [false; 4];
     let mut force = [Vector3::zeros(); 4];
     let mut moment = [Vector3::zeros(); 4];
 
@@ -99,12 +100,29 @@ pub(crate) fn rnea_trig(
         let row = &model.dh[i];
         let (st, ct) = trig[i];
         let (sa, ca) = sin_cos_exact(row.alpha);
-        let b = Vector3::new(0.0, sa, ca); // z_{i-1} in frame i
-        let p = Vector3::new(row.a, sa * row.d, ca * row.d);
-        let w_prev = rot_t(st, ct, sa, ca, &w);
-        w = w_prev + b * qd[i];
-        dw = rot_t(st, ct, sa, ca, &dw) + b * qdd[i] + w_prev.cross(&b) * qd[i];
-        a = rot_t(st, ct, sa, ca, &a) + dw.cross(&p) + w.cross(&w.cross(&p));
+        let par = sa == 0.0 && ca == 1.0 && row.d == 0.0;
+        if par {
+            let rz = |v: &Vector3<f64>| Vector3::new(ct * v.x + st * v.y, ct * v.y - st * v.x, v.z);
+            let w_prev = rz(&w);
+            let (x, y) = (w_prev.x, w_prev.y);
+            w = Vector3::new(x, y, w_prev.z + qd[i]);
+            dw = rz(&dw) + Vector3::new(y * qd[i], -x * qd[i], qdd[i]);
+            // dw x (l, 0, 0) + w x (w x (l, 0, 0))
+            let l = row.a;
+            let ar = rz(&a);
+            a = Vector3::new(
+                ar.x - l * (w.y * w.y + w.z * w.z),
+                ar.y + l * (dw.z + w.x * w.y),
+                ar.z + l * (w.x * w.z - dw.y),
+            );
+        } else {
+            let b = Vector3::new(0.0, sa, ca); // z_{i-1} in frame i
+            let p = Vector3::new(row.a, sa * row.d, ca * row.d);
+            let w_prev = rot_t(st, ct, sa, ca, &w);
+            w = w_prev + b * qd[i];
+            dw = rot_t(st, ct, sa, ca, &dw) + b * qdd[i] + w_prev.cross(&b) * qd[i];
+            a = rot_t(st, ct, sa, ca, &a) + dw.cross(&p) + w.cross(&w.cross(&p));
+        }
         let link = &model.links[i];
         let c = link.com;
         let ac = a + dw.cross(&c) + w.cross(&w.cross(&c));
@@ -112,14 +130,14 @@ pub(crate) fn rnea_trig(
         force[i] = ac * link.mass;
         moment[i] = link.inertia * dw + w.cross(&iw);
         twist[i] = (sa, ca);
-        axis[i] = b;
-        r[i] = p;
+        parallel[i] = par;
     }
 
     let mut tau = Joints::zeros();
     let mut f = Vector3::zeros(); // force of link i+1's parent joint, frame i+1
     let mut n = Vector3::zeros(); // moment about origin i, frame i+1 (see below)
     for i in (0..4).rev() {
+        let row = &model.dh[i];
         // Bring the child's wrench into frame i (the child's rotation maps i+1 -> i).
         let (f_child, n_child) = if i < 3 {
             let (st, ct) = trig[i + 1];
@@ -129,11 +147,23 @@ pub(crate) fn rnea_trig(
             (Vector3::zeros(), Vector3::zeros())
         };
         let c = model.links[i].com;
-        let s = r[i] + c; // CoM from origin i-1
+        let (sa, ca) = twist[i];
+        // From origin i-1 to origin i, in frame i.
+        let r = Vector3::new(row.a, sa * row.d, ca * row.d);
+        let s = r + c; // CoM from origin i-1
         let fi = f_child + force[i];
         // Moment about origin i-1 (a point on joint i's axis).
-        let ni = n_child + s.cross(&force[i]) + r[i].cross(&f_child) + moment[i];
-        tau[i] = axis[i].dot(&ni);
+        let r_x_fc = if parallel[i] {
+            Vector3::new(0.0, -row.a * f_child.z, row.a * f_child.y)
+        } else {
+            r.cross(&f_child)
+        };
+        let ni = n_child + s.cross(&force[i]) + r_x_fc + moment[i];
+        tau[i] = if parallel[i] {
+            ni.z
+        } else {
+            sa * ni.y + ca * ni.z
+        };
         f = fi;
         n = ni;
     }
