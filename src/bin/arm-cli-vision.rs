@@ -33,7 +33,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("arm-cli: {e:#}");
+            eprintln!("arm-cli: {}", arm::cmd::error_line(&e));
             ExitCode::FAILURE
         }
     }

@@ -1,7 +1,6 @@
 //! `arm-cli circle`: the assignment's circle, problems 3 to 10.
 
 use anyhow::{Result, bail};
-use arm_core::ArmModel;
 use arm_core::circle::Circle;
 use clap::Args;
 use nalgebra::Vector3;
@@ -31,6 +30,10 @@ pub struct CircleArgs {
     /// Print JSON instead of tables.
     #[arg(long)]
     pub json: bool,
+    /// Arm model file (TOML) instead of the built-in DTU arm, for the tables, the plan and
+    /// the run.
+    #[arg(long)]
+    pub model: Option<std::path::PathBuf>,
     /// Trajectory and dynamics (problems 6, 7, 8, 10).
     #[command(flatten)]
     pub plan: crate::tasks::plan::PlanArgs,
@@ -67,10 +70,11 @@ fn params(args: &CircleArgs) -> Result<CircleParams> {
 
 /// Run `arm-cli circle`.
 pub fn run(args: &CircleArgs) -> Result<()> {
-    let model = ArmModel::dtu();
+    let pm = crate::tasks::plan::plan_model(args.model.as_deref(), args.plan.i0)?;
+    let model = pm.model;
     let p = params(args)?;
     let report = circle_report(&model, &p)?;
-    let dynamics = crate::tasks::plan::plan_report(&p.circle, p.pitch, &args.plan)?;
+    let dynamics = crate::tasks::plan::plan_report(&pm, &p.circle, p.pitch, &args.plan)?;
     if args.json {
         let run =
             crate::tasks::run_circle::plots_and_run(&model, &p.circle, p.pitch, &args.run, true)?;

@@ -59,9 +59,10 @@ pub struct PlanArgs {
     /// Samples over the whole trajectory, both ends included (problem 7).
     #[arg(long, default_value_t = 100)]
     pub samples: usize,
-    /// The inertia scale I0 of the links, kg m^2.
-    #[arg(long, default_value_t = DTU_I0)]
-    pub i0: f64,
+    /// The inertia scale I0 of the built-in arm's links, kg m^2 [default: 6.515e-5]. A model
+    /// file (`--model`) gives its own inertias.
+    #[arg(long)]
+    pub i0: Option<f64>,
     /// Tip speed at the inner knots, mm/s (problem 6: 27).
     #[arg(long, default_value_t = 27.0)]
     pub knot_speed_mm_s: f64,
@@ -135,8 +136,10 @@ pub struct TorqueReport {
 /// Problems 6, 7, 8 and 10 of the circle.
 #[derive(Debug, Clone, Serialize)]
 pub struct PlanReport {
-    /// I0 used, kg m^2.
-    pub i0: f64,
+    /// I0 of the built-in arm, kg m^2 (absent for a model file).
+    pub i0: Option<f64>,
+    /// The arm planned with: "built-in DTU arm" or the model file.
+    pub model: String,
     /// Knots of the selected trajectory.
     pub knots: usize,
     /// Segment time, s.
@@ -181,22 +184,66 @@ fn run_plan(model: &ArmModel, cfg: &PlanConfig) -> Result<Box<ReportPlan>> {
 /// builds copy it more than once), more than a test thread's default stack.
 const PLAN_STACK_BYTES: usize = 64 << 20;
 
+/// The arm a circle is planned and run with.
+#[derive(Debug, Clone)]
+pub struct PlanModel {
+    /// The model.
+    pub model: ArmModel,
+    /// I0 of the built-in arm (`None` for a model file).
+    pub i0: Option<f64>,
+    /// "built-in DTU arm" or the model file's path.
+    pub source: String,
+}
+
+/// The built-in DTU arm with `--i0`, or a model file (which gives its own inertias, so
+/// `--i0` with `--model` is an error).
+pub fn plan_model(path: Option<&std::path::Path>, i0: Option<f64>) -> Result<PlanModel> {
+    match (path, i0) {
+        (Some(_), Some(_)) => bail!(
+            "--i0 scales the built-in arm's inertias, but the --model file gives its own: drop one of the two"
+        ),
+        (Some(p), None) => Ok(PlanModel {
+            model: crate::model_file::load_model(Some(p))?,
+            i0: None,
+            source: p.display().to_string(),
+        }),
+        (None, i0) => {
+            let i0 = i0.unwrap_or(DTU_I0);
+            if !(i0.is_finite() && i0 >= 0.0) {
+                bail!("--i0 must be a finite inertia >= 0 kg m^2 (default {DTU_I0})");
+            }
+            Ok(PlanModel {
+                model: ArmModel::dtu_with_i0(i0),
+                i0: Some(i0),
+                source: "built-in DTU arm".into(),
+            })
+        }
+    }
+}
+
 /// Plan the circle as the options say and compare with the other interpolants.
-pub fn plan_report(circle: &Circle, pitch: f64, args: &PlanArgs) -> Result<PlanReport> {
-    let (circle, args) = (*circle, args.clone());
+pub fn plan_report(
+    model: &PlanModel,
+    circle: &Circle,
+    pitch: f64,
+    args: &PlanArgs,
+) -> Result<PlanReport> {
+    let (model, circle, args) = (model.clone(), *circle, args.clone());
     std::thread::Builder::new()
         .name("plan".into())
         .stack_size(PLAN_STACK_BYTES)
-        .spawn(move || plan_report_here(&circle, pitch, &args))
+        .spawn(move || plan_report_here(&model, &circle, pitch, &args))
         .context("cannot start the planning thread")?
         .join()
         .map_err(|_| anyhow::anyhow!("the planning thread failed; please report this as a bug"))?
 }
 
-fn plan_report_here(circle: &Circle, pitch: f64, args: &PlanArgs) -> Result<PlanReport> {
-    if !(args.i0.is_finite() && args.i0 >= 0.0) {
-        bail!("--i0 must be a finite inertia >= 0 kg m^2 (default {DTU_I0})");
-    }
+fn plan_report_here(
+    pm: &PlanModel,
+    circle: &Circle,
+    pitch: f64,
+    args: &PlanArgs,
+) -> Result<PlanReport> {
     if !(2..=MAX_KNOTS).contains(&args.knots) {
         bail!("--knots must be between 2 and {MAX_KNOTS}");
     }
@@ -210,7 +257,7 @@ fn plan_report_here(circle: &Circle, pitch: f64, args: &PlanArgs) -> Result<Plan
     if !(args.knot_speed_mm_s.is_finite() && args.knot_speed_mm_s >= 0.0) {
         bail!("--knot-speed-mm-s must be a speed >= 0 mm/s");
     }
-    let model = ArmModel::dtu_with_i0(args.i0);
+    let model = pm.model;
     let base = PlanConfig {
         circle: *circle,
         pitch,
@@ -291,7 +338,8 @@ fn plan_report_here(circle: &Circle, pitch: f64, args: &PlanArgs) -> Result<Plan
     let pc = selected.path_conditioning;
     let t = selected.torques;
     Ok(PlanReport {
-        i0: args.i0,
+        i0: pm.i0,
+        model: pm.source.clone(),
         knots: args.knots,
         segment_time_s: segment_time,
         interpolant: args.interpolant,
@@ -395,10 +443,11 @@ pub fn print_plan_report(r: &PlanReport) {
     );
     let t = &r.torques;
     let row = |v: &[f64; 4]| format!("{:>8.1} {:>8.1} {:>8.1} {:>8.1}", v[0], v[1], v[2], v[3]);
-    println!(
-        "\nProblems 9-10: peak |torque| along the trajectory (N mm), I0 = {:.4e} kg m^2",
-        r.i0
-    );
+    let arm = match r.i0 {
+        Some(i0) => format!("I0 = {i0:.4e} kg m^2"),
+        None => r.model.clone(),
+    };
+    println!("\nProblems 9-10: peak |torque| along the trajectory (N mm), {arm}");
     println!(
         "  {:<26} {:>8} {:>8} {:>8} {:>8}",
         "", "joint 1", "joint 2", "joint 3", "joint 4"
@@ -421,13 +470,31 @@ pub fn print_plan_report(r: &PlanReport) {
 mod tests {
     use super::*;
 
+    fn dtu() -> PlanModel {
+        plan_model(None, None).unwrap()
+    }
+
+    #[test]
+    fn model_and_i0_are_checked() {
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = plan_model(None, Some(bad)).unwrap_err().to_string();
+            assert!(e.starts_with("--i0"), "{e}");
+        }
+        let e = plan_model(Some(std::path::Path::new("models/dtu.toml")), Some(1e-5))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("drop one"), "{e}");
+        assert_eq!(dtu().model, ArmModel::dtu());
+        assert_eq!(dtu().i0, Some(DTU_I0));
+    }
+
     fn args() -> PlanArgs {
         PlanArgs {
             knots: 5,
             segment_time: None,
             interpolant: InterpolantArg::Quintic,
             samples: 100,
-            i0: DTU_I0,
+            i0: None,
             knot_speed_mm_s: 27.0,
             payload: 1.0,
         }
@@ -435,7 +502,7 @@ mod tests {
 
     #[test]
     fn default_report_has_problem_6_table_and_better_methods() {
-        let r = plan_report(&Circle::dtu(), 0.0, &args()).unwrap();
+        let r = plan_report(&dtu(), &Circle::dtu(), 0.0, &args()).unwrap();
         let names: Vec<_> = r.segments.iter().map(|s| s.name.as_str()).collect();
         assert_eq!(names, ["A", "B", "C", "D"]);
         assert_eq!(r.segment_time_s, 2.0);
@@ -457,7 +524,6 @@ mod tests {
                 samples: 0,
                 ..args()
             },
-            PlanArgs { i0: -1.0, ..args() },
             PlanArgs {
                 segment_time: Some(f64::NAN),
                 ..args()
@@ -468,14 +534,15 @@ mod tests {
             },
         ];
         for a in bad {
-            let e = plan_report(&Circle::dtu(), 0.0, &a)
+            let e = plan_report(&dtu(), &Circle::dtu(), 0.0, &a)
                 .unwrap_err()
                 .to_string();
             assert!(e.starts_with("--"), "{e}");
         }
         // I0 changes the dynamic torques only
-        let a = plan_report(&Circle::dtu(), 0.0, &args()).unwrap();
-        let b = plan_report(&Circle::dtu(), 0.0, &PlanArgs { i0: 0.0, ..args() }).unwrap();
+        let a = plan_report(&dtu(), &Circle::dtu(), 0.0, &args()).unwrap();
+        let no_i0 = plan_model(None, Some(0.0)).unwrap();
+        let b = plan_report(&no_i0, &Circle::dtu(), 0.0, &args()).unwrap();
         assert_eq!(a.torques.peak_gravity_nmm, b.torques.peak_gravity_nmm);
         assert_ne!(a.torques.peak_dynamic_nmm, b.torques.peak_dynamic_nmm);
     }

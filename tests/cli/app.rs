@@ -390,3 +390,49 @@ fn probe_with_image_files_instead_of_a_camera_finds_the_same_candies() {
     ]);
     assert!(err.contains("camera") || err.contains("frames"), "{err}");
 }
+
+#[test]
+fn circle_takes_a_model_file_for_the_tables_the_plan_and_the_run() {
+    let d = tmp("circle-model");
+    let file = repo().join("models/dtu.toml");
+    let file = file.to_str().unwrap();
+    let default = arm_cli_json(&["circle", "--json", "--no-run"]);
+    let same = arm_cli_json(&["circle", "--json", "--no-run", "--model", file]);
+    // The example file is the built-in arm: the same answers, another arm description.
+    assert_eq!(default["problem3_8_9"], same["problem3_8_9"]);
+    let (a, b) = (&default["problems_6_7_8_10"], &same["problems_6_7_8_10"]);
+    assert_eq!(a["torques"], b["torques"]);
+    assert_eq!(a["i0"], 6.515e-5);
+    assert!(b["i0"].is_null(), "{b}");
+    assert_eq!(b["model"], file);
+    // A heavier wrist link raises the gravity torques of the plan.
+    let text = std::fs::read_to_string(file).unwrap();
+    let heavy = text.replacen("mass_kg = 0.04", "mass_kg = 0.08", 1);
+    assert_ne!(heavy, text, "the example file's wrist mass line changed");
+    let heavy_path = d.join("heavy.toml");
+    std::fs::write(&heavy_path, heavy).unwrap();
+    let h = arm_cli_json(&[
+        "circle",
+        "--json",
+        "--no-run",
+        "--model",
+        heavy_path.to_str().unwrap(),
+    ]);
+    let peak = |v: &serde_json::Value| {
+        v["problems_6_7_8_10"]["torques"]["peak_gravity_nmm"][1]
+            .as_f64()
+            .expect("peak gravity torque of joint 2")
+    };
+    assert!(
+        peak(&h) > peak(&same) + 1.0,
+        "{} vs {}",
+        peak(&h),
+        peak(&same)
+    );
+    // And it runs on the simulated arm with that model.
+    let out = stdout_ok(&["circle", "--fast", "--model", heavy_path.to_str().unwrap()]);
+    assert!(out.contains("tracking"), "{out}");
+    // --i0 belongs to the built-in arm.
+    let e = stderr_fail(&["circle", "--no-run", "--model", file, "--i0", "1e-5"]);
+    assert!(e.contains("--i0") && e.contains("drop one"), "{e}");
+}

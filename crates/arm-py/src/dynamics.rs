@@ -96,7 +96,7 @@ pub fn mass_matrix<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
     per_state(py, q, [], &[4, 4], |q, _, o| {
-        mat4_into(&dy::mass_matrix(&m, &forward(&m, q)), o);
+        mat4_into(&dy::mass_matrix_at(&m, q), o);
         Ok(())
     })
 }
@@ -113,7 +113,7 @@ pub fn coriolis_matrix<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
     per_state(py, q, [(qd, "qd")], &[4, 4], |q, [qd], o| {
-        mat4_into(&dy::coriolis_matrix(&m, &forward(&m, q), qd), o);
+        mat4_into(&dy::coriolis_matrix_at(&m, q, qd), o);
         Ok(())
     })
 }
@@ -128,7 +128,7 @@ pub fn gravity_torques<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
     per_state(py, q, [], &[4], |q, _, o| {
-        o.copy_from_slice(dy::gravity(&m, &forward(&m, q)).as_slice());
+        o.copy_from_slice(dy::gravity_at(&m, q).as_slice());
         Ok(())
     })
 }
