@@ -4,7 +4,8 @@
 //! Topics: `/robot_description` (std_msgs/String, the URDF, also an attachment
 //! `robot_description.urdf`), `/tf_static` and `/tf` (tf2_msgs/TFMessage, the URDF tree),
 //! `/joint_states` (sensor_msgs/JointState, measured, with effort),
-//! `/joint_commands` (sensor_msgs/JointState, commanded, with the planned effort),
+//! `/joint_commands` (sensor_msgs/JointState, the goals sent, with the planned velocity and
+//! effort),
 //! `/tip_pose` (geometry_msgs/PoseStamped, the measured stylus tip in `base_link`),
 //! `/camera/image/compressed` (sensor_msgs/CompressedImage) and `/camera/annotations`
 //! (foxglove_msgs/ImageAnnotations). Log time = publish time = header stamp. Metadata

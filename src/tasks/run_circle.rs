@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use arm_core::plan::{CirclePlan, PlanConfig, plan};
-use arm_core::{ArmModel, forward};
+use arm_core::{ArmModel, Joints, forward};
 use clap::Args;
 use serde::Serialize;
 
@@ -43,6 +43,68 @@ pub struct RunArgs {
     /// Where to run: the simulated arm by default.
     #[command(flatten)]
     pub target: TargetArgs,
+    /// How the goals sent make up for the servos' lag and sag.
+    #[command(flatten)]
+    pub tracking: TrackingArgs,
+}
+
+/// Default lead of the goal over the plan, ms.
+pub const DEFAULT_LEAD_MS: f64 = 25.0;
+/// Default gain of the tracking correction, 1/s.
+pub const DEFAULT_TRACKING_GAIN: f64 = 5.0;
+/// Largest tracking correction of a joint, rad.
+const MAX_CORRECTION_RAD: f64 = 0.2;
+/// Control cycles each settling goal on the first point is held.
+const SETTLE_CYCLES: usize = 30;
+
+/// The goal sent each cycle is `q(t) + q'(t) lead + c`, with `c` the integral of
+/// `gain (planned - measured)`: the lead makes up for the servos' position-loop lag, the
+/// correction for their sag under the arm's weight (both P-like servos' behaviour).
+#[derive(Args, Debug, Clone, Copy)]
+pub struct TrackingArgs {
+    /// Lead of the goals over the plan, ms (the velocity times this is added; the simulated
+    /// AX-12A lags about 25 ms). 0 turns it off.
+    #[arg(long, default_value_t = DEFAULT_LEAD_MS)]
+    pub lead_ms: f64,
+    /// Gain of the tracking correction, 1/s: the goals carry the integral of this times
+    /// (planned - measured), which takes out the servos' sag. 0 turns it off.
+    #[arg(long, default_value_t = DEFAULT_TRACKING_GAIN)]
+    pub tracking_gain: f64,
+}
+
+impl Default for TrackingArgs {
+    fn default() -> Self {
+        TrackingArgs {
+            lead_ms: DEFAULT_LEAD_MS,
+            tracking_gain: DEFAULT_TRACKING_GAIN,
+        }
+    }
+}
+
+impl TrackingArgs {
+    fn validate(&self) -> Result<()> {
+        if !(self.lead_ms.is_finite() && (0.0..=200.0).contains(&self.lead_ms)) {
+            bail!("--lead-ms must be between 0 and 200 ms (default {DEFAULT_LEAD_MS})");
+        }
+        if !(self.tracking_gain.is_finite() && (0.0..=50.0).contains(&self.tracking_gain)) {
+            bail!(
+                "--tracking-gain must be between 0 and 50 per second (default {DEFAULT_TRACKING_GAIN}; 0 turns it off)"
+            );
+        }
+        Ok(())
+    }
+}
+
+/// The goal for a planned state: lead and correction added, kept inside the joint limits.
+fn tracking_goal(
+    model: &ArmModel,
+    q: &Joints,
+    qd: &Joints,
+    lead_s: f64,
+    correction: &Joints,
+) -> Joints {
+    let raw = q + qd * lead_s + correction;
+    Joints::from_fn(|j, _| raw[j].clamp(model.limits[j].min, model.limits[j].max))
 }
 
 /// What happened on the arm.
@@ -64,10 +126,16 @@ pub struct RunSummary {
     pub loop_rate_hz: f64,
     /// Bus cycles per wall-clock second (in `--fast`, how fast the simulation ran), Hz.
     pub wall_rate_hz: f64,
-    /// Largest |commanded - measured| per joint, rad.
+    /// Largest |planned - measured| per joint, rad.
     pub max_joint_error_rad: [f64; 4],
-    /// RMS of |commanded - measured| per joint, rad.
+    /// RMS of |planned - measured| per joint, rad.
     pub rms_joint_error_rad: [f64; 4],
+    /// Lead of the goals over the plan, ms.
+    pub lead_ms: f64,
+    /// Gain of the tracking correction, 1/s.
+    pub tracking_gain: f64,
+    /// Largest tracking correction at the end of the run, rad.
+    pub final_correction_rad: f64,
     /// Largest distance between the commanded and the measured tip, mm.
     pub max_tip_error_mm: f64,
     /// RMS distance between the commanded and the measured tip, mm.
@@ -115,6 +183,7 @@ pub fn execute(
     args: &RunArgs,
     command_line: &str,
 ) -> Result<RunSummary> {
+    args.tracking.validate()?;
     let plan = run_plan(model, base)?;
     let samples = plan.samples();
     let first = samples
@@ -165,6 +234,23 @@ pub fn execute(
     let mut cycles = 0usize;
     let mut interrupted = false;
     let mut failure = None;
+    let lead_s = args.tracking.lead_ms / 1000.0;
+    let gain = args.tracking.tracking_gain;
+    // Start from rest on the first point with its sag taken out (the goal corrected by what
+    // the encoders show, twice), and carry that correction into the run.
+    let mut correction = if gain > 0.0 {
+        let (goal, _) = crate::tasks::motion::correct_sag(model, &first.state.q, 2, |g| {
+            let mut last = target.cycle(g, dt)?;
+            for _ in 0..SETTLE_CYCLES {
+                last = target.cycle(g, dt)?;
+            }
+            Ok(last)
+        })
+        .context("cannot settle the arm on the circle's first point")?;
+        (goal - first.state.q).map(|c| c.clamp(-MAX_CORRECTION_RAD, MAX_CORRECTION_RAD))
+    } else {
+        Joints::zeros()
+    };
     for s in samples {
         if stop.load(Ordering::SeqCst) {
             interrupted = true;
@@ -177,7 +263,8 @@ pub fn execute(
                 std::thread::sleep(due - now);
             }
         }
-        let measured = match target.cycle(&s.state.q, dt) {
+        let goal = tracking_goal(model, &s.state.q, &s.state.qd, lead_s, &correction);
+        let measured = match target.cycle(&goal, dt) {
             Ok(m) => m,
             Err(e) => {
                 failure = Some(e.context(format!("bus cycle at t = {:.2} s failed", s.t)));
@@ -190,6 +277,8 @@ pub fn execute(
             sq_joint[j] += err[j] * err[j];
             max_joint[j] = max_joint[j].max(err[j].abs());
         }
+        correction = (correction + err * (gain * dt))
+            .map(|c| c.clamp(-MAX_CORRECTION_RAD, MAX_CORRECTION_RAD));
         let tip = forward(model, &measured.position)
             .stylus(model)
             .translation
@@ -203,7 +292,7 @@ pub fn execute(
             rec.record_cycle(
                 stamp,
                 &JointSample {
-                    position: s.state.q,
+                    position: goal,
                     velocity: s.state.qd,
                     effort: s.tau,
                 },
@@ -249,6 +338,9 @@ pub fn execute(
         },
         max_joint_error_rad: max_joint,
         rms_joint_error_rad: sq_joint.map(|s| (s / n).sqrt()),
+        lead_ms: args.tracking.lead_ms,
+        tracking_gain: gain,
+        final_correction_rad: correction.amax(),
         max_tip_error_mm: max_tip,
         rms_tip_error_mm: (sq_tip / n).sqrt(),
         max_circle_error_mm: max_circle,
@@ -277,14 +369,14 @@ pub fn print_summary(s: &RunSummary) {
         s.loop_rate_hz, s.wall_rate_hz
     );
     println!(
-        "  commanded - measured, max (rad): {:.4} {:.4} {:.4} {:.4}",
+        "  planned - measured, max (rad): {:.4} {:.4} {:.4} {:.4}",
         s.max_joint_error_rad[0],
         s.max_joint_error_rad[1],
         s.max_joint_error_rad[2],
         s.max_joint_error_rad[3]
     );
     println!(
-        "  commanded - measured, rms (rad): {:.4} {:.4} {:.4} {:.4}",
+        "  planned - measured, rms (rad): {:.4} {:.4} {:.4} {:.4}",
         s.rms_joint_error_rad[0],
         s.rms_joint_error_rad[1],
         s.rms_joint_error_rad[2],
@@ -294,6 +386,12 @@ pub fn print_summary(s: &RunSummary) {
         "  tip tracking error: max {:.2} mm, rms {:.2} mm; measured tip off the circle by up to {:.2} mm",
         s.max_tip_error_mm, s.rms_tip_error_mm, s.max_circle_error_mm
     );
+    if s.lead_ms > 0.0 || s.tracking_gain > 0.0 {
+        println!(
+            "  goals led the plan by {:.0} ms and carried a sag correction (gain {:.1}/s, {:.4} rad at the end)",
+            s.lead_ms, s.tracking_gain, s.final_correction_rad
+        );
+    }
     if let Some(r) = &s.recording {
         println!("  recording: {r}");
     }

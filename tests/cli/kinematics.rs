@@ -124,3 +124,40 @@ fn jacobian_matches_problem_4() {
         }
     }
 }
+
+#[test]
+fn the_lead_and_sag_correction_keep_the_tip_on_the_plan() {
+    let with = arm_cli_json(&["circle", "--json", "--fast"]);
+    let without = arm_cli_json(&[
+        "circle",
+        "--json",
+        "--fast",
+        "--lead-ms",
+        "0",
+        "--tracking-gain",
+        "0",
+    ]);
+    let (a, b) = (&with["run"], &without["run"]);
+    assert_eq!(f(&a["lead_ms"]), 25.0);
+    assert_eq!(f(&b["tracking_gain"]), 0.0);
+    // The simulated AX-12A servos lag and sag: several mm without the correction, about
+    // one tick of their encoders (0.29 deg, ~0.8 mm at the tip) with it.
+    let (max_a, max_b) = (f(&a["max_tip_error_mm"]), f(&b["max_tip_error_mm"]));
+    let (rms_a, rms_b) = (f(&a["rms_tip_error_mm"]), f(&b["rms_tip_error_mm"]));
+    assert!(
+        max_b > 3.0 && rms_b > 2.0,
+        "uncorrected {max_b} / {rms_b} mm"
+    );
+    assert!(max_a < 1.5 && rms_a < 0.6, "corrected {max_a} / {rms_a} mm");
+    assert!(f(&a["final_correction_rad"]) > 1e-3);
+    for bad in [
+        ["--lead-ms", "-1"],
+        ["--tracking-gain", "NaN"],
+        ["--tracking-gain", "100"],
+    ] {
+        let out = arm_cli(&["circle", "--fast", bad[0], bad[1]]);
+        assert!(!out.status.success(), "{bad:?}");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(e.contains(bad[0]), "{e}");
+    }
+}

@@ -47,7 +47,9 @@ fn target_args(
 /// Run the circle of problems 3-10 on the simulated arm (or the arm on `port`), on the
 /// simulator's virtual clock, recording to the MCAP file `record` when given. Returns a
 /// dict: target, cycles, planned_cycles, interrupted, trajectory_time_s, wall_time_s,
-/// max/rms_joint_error_rad (4,), max/rms_tip_error_mm, max_circle_error_mm, recording.
+/// max/rms_joint_error_rad (4,), max/rms_tip_error_mm, max_circle_error_mm, lead_ms,
+/// tracking_gain, final_correction_rad (the goals lead the plan and carry a sag correction,
+/// as `arm-cli circle` does by default), recording.
 #[pyfunction]
 #[pyo3(signature = (*, record=None, port=None, calibration=None, protocol=1, model=None))]
 pub fn run_circle<'py>(
@@ -65,6 +67,7 @@ pub fn run_circle<'py>(
         record: record.map(PathBuf::from),
         plots: None,
         target: target_args(port, calibration, protocol)?,
+        tracking: arm::tasks::run_circle::TrackingArgs::default(),
     };
     let s = py
         .detach(|| execute(&m, &PlanConfig::default(), &args, "armcore.run_circle()"))
@@ -87,6 +90,9 @@ pub fn run_circle<'py>(
     d.set_item("max_tip_error_mm", s.max_tip_error_mm)?;
     d.set_item("rms_tip_error_mm", s.rms_tip_error_mm)?;
     d.set_item("max_circle_error_mm", s.max_circle_error_mm)?;
+    d.set_item("lead_ms", s.lead_ms)?;
+    d.set_item("tracking_gain", s.tracking_gain)?;
+    d.set_item("final_correction_rad", s.final_correction_rad)?;
     d.set_item("recording", &s.recording)?;
     Ok(d)
 }

@@ -14,6 +14,10 @@ def test_run_circle_records_and_tracks_the_circle(tmp_path):
     # Problem 7: the 5-knot quintic path misses the circle by a few mm at most.
     assert 0.5 < r["max_circle_error_mm"] < 6.0
     assert r["max_joint_error_rad"].shape == (4,)
+    # The goals lead the plan and carry a sag correction: the tip stays within about one
+    # encoder tick of the plan.
+    assert r["lead_ms"] == 25.0 and r["tracking_gain"] == 5.0
+    assert r["max_tip_error_mm"] < 1.5 and r["final_correction_rad"] > 1e-3
     assert out.exists() and out.stat().st_size > 10_000
     assert out.read_bytes()[:8] == b"\x89MCAP0\r\n"  # the MCAP magic
 
