@@ -12,7 +12,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::circle::{Circle, circle_configurations};
-use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
+use crate::dynamics::{AX12A_STALL_TORQUE, gravity_trig};
 use crate::error::{Error, check_finite};
 use crate::fk::{Kinematics, forward, forward_trig, joint_trig};
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
@@ -581,7 +581,8 @@ pub fn plan_into<const K: usize, const S: usize>(
     circle_configurations(model, circle, cfg.pitch, cfg.branch, &mut qs[..nc])?;
     let mut circle_conditioning = Conditioning::new();
     for (j, (slot, q)) in out.configs.iter_mut().zip(qs.iter()).take(nc).enumerate() {
-        let kin = forward(model, q);
+        let trig = joint_trig(model, q);
+        let kin = forward_trig(model, q, &trig);
         let jac = jacobian_stylus(model, &kin);
         let (condition, sigma_min) = condition_mm(&jac).map_err(|e| e.at(j))?;
         circle_conditioning.add(condition, sigma_min, cfg.singular_threshold);
@@ -591,7 +592,7 @@ pub fn plan_into<const K: usize, const S: usize>(
             condition,
             sigma_min,
             tau_payload: payload_torques(model, &jac, cfg.payload),
-            tau_gravity: gravity(model, &kin),
+            tau_gravity: gravity_trig(model, &kin, &trig),
         };
     }
 
@@ -731,7 +732,7 @@ pub fn plan_into<const K: usize, const S: usize>(
             condition,
             sigma_min,
             tau: rnea_trig(model, &trig, &state.qd, &state.qdd, &model.gravity),
-            tau_gravity: gravity(model, &kin),
+            tau_gravity: gravity_trig(model, &kin, &trig),
             tau_payload: payload_torques(model, &jac, cfg.payload),
         };
     }
