@@ -7,6 +7,8 @@ use std::sync::Mutex;
 
 use arm_core::Joints;
 use arm_hw::arm::{ArmError as HwArmError, Calibration, DynArm, FollowOptions};
+use arm_hw::bus::GroupRead;
+use arm_hw::protocol::BulkReadEntry;
 use arm_hw::sim::SimTransport;
 use arm_hw::transport::Transport;
 use arm_hw::{Bus, Error as BusErr, Protocol};
@@ -115,6 +117,58 @@ fn arm_err(e: HwArmError) -> PyErr {
         | HwArmError::File { .. } => CalibrationError::new_err(msg),
         _ => ArmError::new_err(msg),
     }
+}
+
+/// Servo ids of a group operation: at least one, none repeated, none the broadcast id.
+fn check_ids(ids: &[u8]) -> PyResult<()> {
+    if ids.is_empty() {
+        return Err(bad_arg("ids", "is empty; name at least one servo"));
+    }
+    if ids.iter().any(|&id| id > 252) {
+        return Err(bad_arg(
+            "ids",
+            "must be servo ids 0..=252 (253-255 are reserved)",
+        ));
+    }
+    for (k, id) in ids.iter().enumerate() {
+        if ids[..k].contains(id) {
+            return Err(bad_arg("ids", "name a servo twice; give each once"));
+        }
+    }
+    Ok(())
+}
+
+/// A dict id -> bytes of a sync write: the ids, the bytes servo after servo, the length.
+fn group_data(data: &Bound<'_, PyDict>) -> PyResult<(Vec<u8>, Vec<u8>, usize)> {
+    let mut ids = Vec::with_capacity(data.len());
+    let mut flat = Vec::new();
+    let mut len = None;
+    for (k, v) in data.iter() {
+        let id: u8 = k
+            .extract()
+            .map_err(|_| bad_arg("data", "keys must be servo ids (int 0..=252)"))?;
+        let bytes: Vec<u8> = v
+            .extract()
+            .map_err(|_| bad_arg("data", "values must be bytes"))?;
+        match len {
+            None => len = Some(bytes.len()),
+            Some(l) if l != bytes.len() => {
+                return Err(bad_arg("data", "values must all have the same length"));
+            }
+            Some(_) => {}
+        }
+        ids.push(id);
+        flat.extend_from_slice(&bytes);
+    }
+    let len = len.ok_or_else(|| bad_arg("data", "is empty; map servo ids to bytes"))?;
+    if len == 0 {
+        return Err(bad_arg(
+            "data",
+            "values are empty; pass at least one byte each",
+        ));
+    }
+    check_ids(&ids)?;
+    Ok((ids, flat, len))
 }
 
 fn poisoned() -> PyErr {
@@ -231,6 +285,115 @@ impl PyBus {
             return Err(bad_arg("data", "is empty; pass at least one byte"));
         }
         self.with(py, move |b| b.write(id, address, &data))
+    }
+
+    /// Sync write: the same range of several servos' control tables in one packet (no
+    /// reply). `data` maps servo id to bytes, all of the same length, written at `address`.
+    fn sync_write(&self, py: Python<'_>, address: u16, data: &Bound<'_, PyDict>) -> PyResult<()> {
+        let (ids, flat, len) = group_data(data)?;
+        self.with(py, move |b| b.sync_write(address, len, &ids, &flat))
+    }
+
+    /// Read `length` bytes at `address` from each servo of `ids`: a dict id -> bytes.
+    /// `mode` is "auto" (the fastest the protocol offers: fast sync read on 2, one read
+    /// each on 1), "each", "sync" or "fast" (the last two Protocol 2.0 only).
+    #[pyo3(signature = (address, length, ids, mode="auto"))]
+    fn read_group<'py>(
+        &self,
+        py: Python<'py>,
+        address: u16,
+        length: usize,
+        ids: Vec<u8>,
+        mode: &str,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let mode = match mode {
+            "auto" => GroupRead::Auto,
+            "each" => GroupRead::Each,
+            "sync" => GroupRead::Sync,
+            "fast" => GroupRead::FastSync,
+            _ => {
+                return Err(bad_arg(
+                    "mode",
+                    "must be \"auto\", \"each\", \"sync\" or \"fast\"",
+                ));
+            }
+        };
+        if length == 0 || length > 1024 {
+            return Err(bad_arg("length", "must be between 1 and 1024 bytes"));
+        }
+        check_ids(&ids)?;
+        let ids2 = ids.clone();
+        let out = self.with(py, move |b| {
+            let mut buf = vec![0u8; ids2.len() * length];
+            b.read_group(address, length, &ids2, &mut buf, mode)
+                .map(|()| buf)
+        })?;
+        let d = PyDict::new(py);
+        for (id, chunk) in ids.iter().zip(out.chunks_exact(length)) {
+            d.set_item(id, PyBytes::new(py, chunk))?;
+        }
+        Ok(d)
+    }
+
+    /// Bulk read (Protocol 2.0): a different range from each servo, `entries` a list of
+    /// (id, address, length); a list of bytes in the same order. With `fast`, one packet
+    /// answers for all (fast bulk read).
+    #[pyo3(signature = (entries, fast=false))]
+    fn bulk_read<'py>(
+        &self,
+        py: Python<'py>,
+        entries: Vec<(u8, u16, u16)>,
+        fast: bool,
+    ) -> PyResult<Vec<Bound<'py, PyBytes>>> {
+        if entries.is_empty() {
+            return Err(bad_arg(
+                "entries",
+                "is empty; give (id, address, length) tuples",
+            ));
+        }
+        if entries.iter().any(|e| e.2 == 0 || e.2 > 1024) {
+            return Err(bad_arg(
+                "entries",
+                "lengths must be between 1 and 1024 bytes",
+            ));
+        }
+        check_ids(&entries.iter().map(|e| e.0).collect::<Vec<_>>())?;
+        let list: Vec<BulkReadEntry> = entries
+            .iter()
+            .map(|&(id, address, len)| BulkReadEntry { id, address, len })
+            .collect();
+        let total: usize = entries.iter().map(|e| usize::from(e.2)).sum();
+        let out = self.with(py, move |b| {
+            let mut buf = vec![0u8; total];
+            b.bulk_read(&list, &mut buf, fast).map(|()| buf)
+        })?;
+        let mut rest = &out[..];
+        let mut parts = Vec::with_capacity(entries.len());
+        for e in &entries {
+            let (chunk, tail) = rest.split_at(usize::from(e.2));
+            parts.push(PyBytes::new(py, chunk));
+            rest = tail;
+        }
+        Ok(parts)
+    }
+
+    /// Registered write: stage `data` at `address` on servo `id`, applied by `action`.
+    fn reg_write(&self, py: Python<'_>, id: u8, address: u16, data: Vec<u8>) -> PyResult<()> {
+        if data.is_empty() {
+            return Err(bad_arg("data", "is empty; pass at least one byte"));
+        }
+        self.with(py, move |b| b.reg_write(id, address, &data))
+    }
+
+    /// Apply the registered writes of servo `id` (254, the default, is every servo).
+    #[pyo3(signature = (id=254))]
+    fn action(&self, py: Python<'_>, id: u8) -> PyResult<()> {
+        self.with(py, move |b| b.action(id))
+    }
+
+    /// Reboot servo `id` (Protocol 2.0).
+    fn reboot(&self, py: Python<'_>, id: u8) -> PyResult<()> {
+        self.with(py, move |b| b.reboot(id))
     }
 
     /// Close the port (the simulator is dropped).

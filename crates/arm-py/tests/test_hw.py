@@ -29,6 +29,69 @@ def test_bus_register_roundtrip_on_ax12a():
             bus.read(2, 30, 0)
 
 
+def test_group_reads_and_writes_on_ax12a():
+    # Protocol 1.0: sync write of Goal Position (30/2) to four servos in one packet; group
+    # reads fall back to one read per servo; sync and bulk reads do not exist.
+    with ac.Bus.simulated(1) as bus:
+        goals = {1: 500, 2: 520, 3: 480, 4: 530}
+        bus.sync_write(30, {i: g.to_bytes(2, "little") for i, g in goals.items()})
+        got = bus.read_group(30, 2, [1, 2, 3, 4])
+        assert list(got) == [1, 2, 3, 4]
+        assert {i: int.from_bytes(b, "little") for i, b in got.items()} == goals
+        assert bus.read_group(30, 2, [4, 2], mode="each") == {4: got[4], 2: got[2]}
+        with pytest.raises(ac.BusError, match="Protocol 1.0|1.0"):
+            bus.read_group(30, 2, [1, 2], mode="sync")
+        with pytest.raises(ac.BusError):
+            bus.bulk_read([(1, 30, 2)])
+        # Registered write: staged, applied by action.
+        bus.reg_write(3, 30, (600).to_bytes(2, "little"))
+        assert int.from_bytes(bus.read(3, 30, 2), "little") == 480
+        bus.action()
+        assert int.from_bytes(bus.read(3, 30, 2), "little") == 600
+
+
+def test_group_reads_on_xl430():
+    # Protocol 2.0: Goal Position 116/4, Present Position 132/4, Torque Enable 64/1.
+    with ac.Bus.simulated(2) as bus:
+        goals = {1: 2000, 2: 2100, 3: 1900, 4: 2050}
+        bus.sync_write(116, {i: g.to_bytes(4, "little") for i, g in goals.items()})
+        for mode in ["auto", "sync", "fast", "each"]:
+            got = bus.read_group(116, 4, [1, 2, 3, 4], mode=mode)
+            assert {i: int.from_bytes(b, "little") for i, b in got.items()} == goals, mode
+        for fast in [False, True]:
+            parts = bus.bulk_read([(2, 116, 4), (4, 64, 1), (1, 132, 4)], fast=fast)
+            assert [len(p) for p in parts] == [4, 1, 4]
+            assert int.from_bytes(parts[0], "little") == 2100
+            assert parts[1] == bytes([0])
+        bus.reboot(2)
+
+
+def test_group_arguments_are_checked():
+    with ac.Bus.simulated(2) as bus:
+        for bad, field in [
+            ({}, "data"),
+            ({1: b"\x01\x02", 2: b"\x01"}, "data"),
+            ({1: b""}, "data"),
+            ({300: b"\x01"}, "data"),
+            ({254: b"\x01"}, "ids"),
+            ({"one": b"\x01"}, "data"),
+        ]:
+            with pytest.raises(ValueError, match=f"^{field}: "):
+                bus.sync_write(116, bad)
+        with pytest.raises(ValueError, match="^ids: "):
+            bus.read_group(116, 4, [])
+        with pytest.raises(ValueError, match="^ids: "):
+            bus.read_group(116, 4, [1, 1])
+        with pytest.raises(ValueError, match="^mode: "):
+            bus.read_group(116, 4, [1], mode="quick")
+        with pytest.raises(ValueError, match="^length: "):
+            bus.read_group(116, 0, [1])
+        with pytest.raises(ValueError, match="^entries: "):
+            bus.bulk_read([])
+        with pytest.raises(ac.BusTimeout):
+            bus.read_group(116, 4, [1, 9])
+
+
 def test_closed_bus_raises():
     bus = ac.Bus.simulated(1)
     bus.close()
