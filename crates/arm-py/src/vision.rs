@@ -88,17 +88,41 @@ impl ImgArg<'_> {
     }
 }
 
-fn params_of(name: &str) -> PyResult<DetectorParams> {
-    match name {
-        "red" => Ok(DetectorParams::red()),
-        "report" => Ok(DetectorParams::report()),
-        _ => Err(bad_arg(
-            "params",
-            format!(
-                "{name:?}: use \"red\" (both red hue bands) or \"report\" (the report's thresholds)"
-            ),
-        )),
+/// The detector settings: a preset name, or a dict of `DetectorParams` fields (the JSON
+/// that `arm-cli detect --params` reads; missing fields keep the "red" defaults).
+fn params_of(params: &Bound<'_, PyAny>) -> PyResult<DetectorParams> {
+    if let Ok(name) = params.extract::<String>() {
+        return match name.as_str() {
+            "red" => Ok(DetectorParams::red()),
+            "report" => Ok(DetectorParams::report()),
+            _ => Err(bad_arg(
+                "params",
+                format!(
+                    "{name:?}: use \"red\" (both red hue bands), \"report\" (the report's thresholds) or a dict of detector fields"
+                ),
+            )),
+        };
     }
+    if !params.is_instance_of::<PyDict>() {
+        return Err(bad_arg(
+            "params",
+            "must be a preset name or a dict of detector fields (bands, open_px, min_area_px, ...)",
+        ));
+    }
+    let json = params
+        .py()
+        .import("json")?
+        .call_method1("dumps", (params,))
+        .and_then(|j| j.extract::<String>())
+        .map_err(|e| bad_arg("params", format!("cannot be written as JSON: {e}")))?;
+    let p: DetectorParams = serde_json::from_str(&json).map_err(|e| {
+        bad_arg(
+            "params",
+            format!("{e} (fields: bands [{{lower: [h, s, v], upper: [h, s, v]}}], open_px, close_px, min_area_px, max_area_px, min_circularity, min_convexity, split_below_convexity, split_core_fraction, coarse_to_fine)"),
+        )
+    })?;
+    p.validate().map_err(|e| bad_arg("params", e.to_string()))?;
+    Ok(p)
 }
 
 fn intrinsics_of(d: Option<&Bound<'_, PyDict>>) -> PyResult<Intrinsics> {
@@ -172,19 +196,21 @@ pub fn c270_intrinsics(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 }
 
 /// Detect candies in `image` ((H, W, 3) uint8, `format` "bgr" or "rgb") with the
-/// detector `params` ("red": both red hue bands; "report": the report's thresholds).
+/// detector `params` ("red", the default: both red hue bands; "report": the report's
+/// thresholds; or a dict of detector fields, e.g. `{"bands": [{"lower": [0, 120, 40],
+/// "upper": [6, 255, 255]}], "min_area_px": 200}`, the rest as "red").
 /// Returns a dict of arrays, one row per candy sorted by row then column: centroid (K, 2)
 /// px (x right, y down), area (K,) px^2, circularity (K,), convexity (K,), mean_bgr (K, 3),
 /// bbox (K, 4) int (x, y, w, h).
 #[pyfunction]
-#[pyo3(signature = (image, *, params="red", format="bgr"))]
+#[pyo3(signature = (image, *, params=None, format="bgr"))]
 pub fn detect<'py>(
     py: Python<'py>,
     image: &Bound<'py, PyAny>,
-    params: &str,
+    params: Option<&Bound<'py, PyAny>>,
     format: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let p = params_of(params)?;
+    let p = params.map_or_else(|| Ok(DetectorParams::red()), params_of)?;
     let fmt = format_of(format)?;
     let img = image_arg(image, "image")?;
     let view = img.view(fmt, "image")?;
@@ -230,14 +256,14 @@ pub fn detect<'py>(
 /// The binary colour mask of the detector (before the blob filters): (H, W) uint8, 255
 /// where the colour matches.
 #[pyfunction]
-#[pyo3(signature = (image, *, params="red", format="bgr"))]
+#[pyo3(signature = (image, *, params=None, format="bgr"))]
 pub fn colour_mask<'py>(
     py: Python<'py>,
     image: &Bound<'py, PyAny>,
-    params: &str,
+    params: Option<&Bound<'py, PyAny>>,
     format: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let p = params_of(params)?;
+    let p = params.map_or_else(|| Ok(DetectorParams::red()), params_of)?;
     let fmt = format_of(format)?;
     let img = image_arg(image, "image")?;
     let view = img.view(fmt, "image")?;

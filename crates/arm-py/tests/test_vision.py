@@ -76,3 +76,37 @@ def test_bad_images_and_arguments(view):
     with pytest.raises(ValueError, match="^intrinsics: "):
         ac.back_project([[1.0, 2.0]], view, intrinsics={"f": 3})
     assert issubclass(ac.VisionError, ac.ArmError)
+
+
+def test_custom_detector_settings_as_a_dict(view):
+    img, candies = ac.render_scene(view, seed=2)
+    # The red preset written out as fields gives the preset's result.
+    red = {
+        "bands": [
+            {"lower": [0, 150, 25], "upper": [4, 255, 255]},
+            {"lower": [170, 150, 25], "upper": [180, 255, 255]},
+        ]
+    }
+    np.testing.assert_array_equal(ac.detect(img, params=red)["centroid"], ac.detect(img)["centroid"])
+    # A green band finds the green candies instead (the other fields keep their defaults).
+    green = {"bands": [{"lower": [35, 100, 40], "upper": [85, 255, 255]}]}
+    det = ac.detect(img, params=green)
+    truth = np.array([c for name, c in candies if name == "green"])
+    px = ac.project(truth, view)
+    visible = truth[(px[:, 0] > 20) & (px[:, 0] < 1260) & (px[:, 1] > 20) & (px[:, 1] < 940)]
+    found = ac.back_project(det["centroid"], view, plane_z=float(truth[0, 2]))
+    assert len(found) == len(visible) > 0
+    for p in visible:
+        assert np.min(np.linalg.norm(found - p, axis=1)) < 2e-3
+    assert ac.colour_mask(img, params=green).max() == 255
+    # Mistakes name the field.
+    for bad, words in [
+        ({"band": []}, "unknown field `band`"),
+        ({"bands": [{"lower": [10, 0, 0], "upper": [5, 255, 255]}]}, "HSV band"),
+        ({"min_area_px": "big"}, "expected f64"),
+        ({"bands": [{"lower": [0, 0, 0], "upper": [1, 2, 3], "x": 1}]}, "unknown field `x`"),
+        (3, "preset name or a dict"),
+    ]:
+        with pytest.raises(ValueError, match="^params: ") as e:
+            ac.detect(img, params=bad)
+        assert words in str(e.value)

@@ -21,6 +21,7 @@ use crate::image::{Image, ImageView, PixelFormat};
 
 /// An inclusive box in OpenCV's 8-bit HSV space: H 0..180 (degrees / 2), S and V 0..255.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct HsvRange {
     /// Lowest (H, S, V) kept.
     pub lower: [u8; 3],
@@ -31,7 +32,7 @@ pub struct HsvRange {
 /// Everything the detector can be tuned with. Serialisable, so users keep their own
 /// lighting's thresholds in a file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DetectorParams {
     /// Colour bands whose union is the mask (red needs two: it wraps around H = 180).
     pub bands: Vec<HsvRange>,

@@ -350,10 +350,16 @@ _U8Image = npt.NDArray[np.uint8]
 
 def c270_intrinsics() -> dict[str, object]: ...
 def detect(
-    image: _U8Image, *, params: Literal["red", "report"] = "red", format: Literal["bgr", "rgb"] = "bgr"
+    image: _U8Image,
+    *,
+    params: Literal["red", "report"] | dict[str, object] | None = None,
+    format: Literal["bgr", "rgb"] = "bgr",
 ) -> dict[str, npt.NDArray[np.generic]]: ...
 def colour_mask(
-    image: _U8Image, *, params: Literal["red", "report"] = "red", format: Literal["bgr", "rgb"] = "bgr"
+    image: _U8Image,
+    *,
+    params: Literal["red", "report"] | dict[str, object] | None = None,
+    format: Literal["bgr", "rgb"] = "bgr",
 ) -> _U8Image: ...
 def back_project(
     pixels: _ArrayLike, camera: _ArrayLike, *, plane_z: float = 0.0, intrinsics: Optional[dict[str, object]] = None
