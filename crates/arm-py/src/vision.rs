@@ -300,6 +300,52 @@ pub fn back_project<'py>(
     new_array(py, shape, flat)
 }
 
+/// Triangulate one point seen at `pixels[i]` ((V, 2) px) by cameras whose optical frames
+/// have poses `cameras[i]` ((V, 4, 4) or a list of (4, 4), base frame), V >= 2, from
+/// different positions: the point closest to all viewing rays (no table height needed).
+/// A dict: point (3,) m, rms_residual_m, max_residual_m (distances from the point to the
+/// rays: large ones mean the pixels are not the same object).
+#[pyfunction]
+#[pyo3(signature = (pixels, cameras, *, intrinsics=None))]
+pub fn triangulate<'py>(
+    py: Python<'py>,
+    pixels: &Bound<'py, PyAny>,
+    cameras: &Bound<'py, PyAny>,
+    intrinsics: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let k = intrinsics_of(intrinsics)?;
+    let r = rows::<2>(pixels, "pixels")?;
+    let poses: Vec<Pose> = cameras
+        .try_iter()
+        .map_err(|_| bad_arg("cameras", "expected a sequence of (4, 4) poses"))?
+        .map(|c| c.and_then(|c| pose_arg(&c, "cameras")))
+        .collect::<PyResult<_>>()?;
+    if poses.len() != r.n {
+        return Err(bad_arg(
+            "cameras",
+            format!(
+                "{} poses for {} pixels: give one pose per view",
+                poses.len(),
+                r.n
+            ),
+        ));
+    }
+    let views: Vec<(Pose, Point2<f64>)> = poses
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| (p, Point2::from(r.row::<2>(i))))
+        .collect();
+    let t = arm_vision::camera::triangulate(&k, &views).map_err(|e| vis_err(e, "pixels"))?;
+    let d = PyDict::new(py);
+    d.set_item(
+        "point",
+        new_array(py, &[3], vec![t.point.x, t.point.y, t.point.z])?,
+    )?;
+    d.set_item("rms_residual_m", t.rms_residual_m)?;
+    d.set_item("max_residual_m", t.max_residual_m)?;
+    Ok(d)
+}
+
 /// Project base-frame `points` ((K, 3) m) into the image of a camera whose optical frame
 /// has pose `camera` ((4, 4)): (K, 2) px.
 #[pyfunction]
@@ -431,6 +477,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(colour_mask, m)?)?;
     m.add_function(wrap_pyfunction!(back_project, m)?)?;
     m.add_function(wrap_pyfunction!(project, m)?)?;
+    m.add_function(wrap_pyfunction!(triangulate, m)?)?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
     m.add_function(wrap_pyfunction!(render_checkerboard, m)?)?;
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;

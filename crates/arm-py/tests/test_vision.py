@@ -110,3 +110,27 @@ def test_custom_detector_settings_as_a_dict(view):
         with pytest.raises(ValueError, match="^params: ") as e:
             ac.detect(img, params=bad)
         assert words in str(e.value)
+
+
+def test_triangulate_a_candy_from_two_views():
+    # Two stylus-down views from different places; the point is seen in both.
+    views = [
+        ac.camera_optical_pose(ac.ik_branch([0.12, 0.02, 0.10], -math.pi / 2)),
+        ac.camera_optical_pose(ac.ik_branch([0.14, -0.03, 0.11], -math.pi / 2)),
+        ac.camera_optical_pose(ac.ik_branch([0.10, 0.00, 0.12], -math.pi / 2)),
+    ]
+    point = np.array([0.13, -0.005, 0.004])
+    pixels = np.array([ac.project(point, v) for v in views])
+    t = ac.triangulate(pixels, np.array(views))
+    np.testing.assert_allclose(t["point"], point, atol=1e-9)
+    assert t["max_residual_m"] < 1e-9 and t["rms_residual_m"] <= t["max_residual_m"]
+    # Pixels of different objects leave large residuals.
+    wrong = pixels.copy()
+    wrong[1] += [40.0, 0.0]
+    assert ac.triangulate(wrong, views)["max_residual_m"] > 1e-4
+    with pytest.raises(ac.VisionError, match="two or more views"):
+        ac.triangulate(pixels[:1], views[:1])
+    with pytest.raises(ValueError, match="^cameras: "):
+        ac.triangulate(pixels, views[:2])
+    with pytest.raises(ValueError, match="^cameras: "):
+        ac.triangulate(pixels, 3.0)

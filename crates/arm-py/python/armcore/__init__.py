@@ -73,6 +73,7 @@ from armcore._armcore import (
     static_torques_tip_force,
     step,
     stylus_pose,
+    triangulate,
     task_jacobian,
     tip_position,
 )
@@ -144,6 +145,7 @@ __all__ = [
     "static_torques_tip_force",
     "step",
     "stylus_pose",
+    "triangulate",
     "task_jacobian",
     "tip_position",
 ]

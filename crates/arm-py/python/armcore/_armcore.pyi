@@ -71,6 +71,7 @@ __all__ = [
     "static_torques_tip_force",
     "step",
     "stylus_pose",
+    "triangulate",
     "task_jacobian",
     "tip_position",
 ]
@@ -361,6 +362,9 @@ def colour_mask(
     params: Literal["red", "report"] | dict[str, object] | None = None,
     format: Literal["bgr", "rgb"] = "bgr",
 ) -> _U8Image: ...
+def triangulate(
+    pixels: _ArrayLike, cameras: _ArrayLike, *, intrinsics: Optional[dict[str, object]] = None
+) -> dict[str, object]: ...
 def back_project(
     pixels: _ArrayLike, camera: _ArrayLike, *, plane_z: float = 0.0, intrinsics: Optional[dict[str, object]] = None
 ) -> _FloatArray: ...
