@@ -568,24 +568,62 @@ impl PyArm {
         report(py, &rep)
     }
 
-    /// Follow the joint trajectory `samples` ((M, 4) rad, taken at `rate_hz`, the first at
-    /// t = 0): goals are sent at that rate and the state read back. Returns the report
-    /// (dict: cycles, failed_cycles, overruns, max/rms following error (4,) rad, elapsed_s).
-    #[pyo3(signature = (samples, rate_hz))]
+    /// Follow a joint trajectory at `rate_hz`: goals are sent at that rate and the state
+    /// read back. `trajectory` is either samples ((M, 4) rad, taken at `rate_hz`, the first
+    /// at t = 0) or a function of time t (s) returning the (4,) joint angles, sampled at
+    /// `rate_hz` over `duration` seconds before anything moves (every sample is checked
+    /// against the limits first). Returns the report (dict: cycles, failed_cycles, overruns,
+    /// max/rms following error (4,) rad, elapsed_s).
+    #[pyo3(signature = (trajectory, rate_hz, *, duration=None))]
     fn follow<'py>(
         &self,
         py: Python<'py>,
-        samples: &Bound<'py, PyAny>,
+        trajectory: &Bound<'py, PyAny>,
         rate_hz: f64,
+        duration: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let r = rows::<4>(samples, "samples")?;
-        if !r.batched || r.n < 1 {
-            return Err(bad_arg("samples", "expected shape (M, 4) with M >= 1, rad"));
-        }
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(bad_arg("rate_hz", "must be a positive rate in Hz"));
         }
-        let qs: Vec<Joints> = (0..r.n).map(|i| Joints::from(r.row::<4>(i))).collect();
+        let qs: Vec<Joints> = if trajectory.is_callable() {
+            let duration = duration.ok_or_else(|| {
+                bad_arg(
+                    "duration",
+                    "is needed with a function of time: give it in seconds",
+                )
+            })?;
+            if !(duration.is_finite() && duration >= 0.0 && duration * rate_hz <= 1e6) {
+                return Err(bad_arg(
+                    "duration",
+                    "must be >= 0 s and at most a million cycles at rate_hz",
+                ));
+            }
+            let n = (duration * rate_hz).round() as usize;
+            (0..=n)
+                .map(|k| {
+                    let t = k as f64 / rate_hz;
+                    let q = trajectory.call1((t,))?;
+                    joints_arg(&q, "trajectory").map_err(|e| {
+                        bad_arg("trajectory", format!("at t = {t} s: {}", e.value(py)))
+                    })
+                })
+                .collect::<PyResult<_>>()?
+        } else {
+            if duration.is_some() {
+                return Err(bad_arg(
+                    "duration",
+                    "goes with a function of time; samples set their own",
+                ));
+            }
+            let r = rows::<4>(trajectory, "trajectory")?;
+            if !r.batched || r.n < 1 {
+                return Err(bad_arg(
+                    "trajectory",
+                    "expected samples of shape (M, 4) with M >= 1, rad, or a function of time",
+                ));
+            }
+            (0..r.n).map(|i| Joints::from(r.row::<4>(i))).collect()
+        };
         let opts = FollowOptions::new(rate_hz, (qs.len() - 1) as f64 / rate_hz);
         let rep = self.with(py, move |a| {
             let traj = |t: f64| {

@@ -129,6 +129,35 @@ def test_arm_follows_a_planned_trajectory():
         assert np.all(rep["max_following_error"] < 0.2)
 
 
+def test_arm_follows_a_function_of_time():
+    start = np.array([0.0, 1.3, -1.2, 0.1])
+
+    def wave(t):
+        return start + np.array([0.3 * np.sin(t), 0.0, 0.2 * (1 - np.cos(t)), 0.0])
+
+    with ac.Arm.simulated(2) as arm:
+        arm.torque_on()
+        arm.move_to(start, 2.0)
+        rep = arm.follow(wave, 50.0, duration=3.0)
+        assert rep["cycles"] == 151 and rep["failed_cycles"] == 0
+        assert np.all(rep["max_following_error"] < 0.1)
+        np.testing.assert_allclose(arm.positions(), wave(3.0), atol=0.05)
+        # A function needs a duration; samples take none; bad returns name the time.
+        with pytest.raises(ValueError, match="^duration: "):
+            arm.follow(wave, 50.0)
+        with pytest.raises(ValueError, match="^duration: "):
+            arm.follow(np.array([start, start]), 50.0, duration=1.0)
+        with pytest.raises(ValueError, match="^trajectory: at t = 0"):
+            arm.follow(lambda t: [0.0, 1.0], 50.0, duration=1.0)
+        with pytest.raises(ZeroDivisionError):
+            arm.follow(lambda t: 1 / 0, 50.0, duration=1.0)
+        # Limits are checked over the whole function before anything moves.
+        before = arm.positions()
+        with pytest.raises(ac.JointLimitError):
+            arm.follow(lambda t: start + [0.0, 0.0, 0.0, 3.0 * t], 50.0, duration=1.0)
+        np.testing.assert_allclose(arm.positions(), before, atol=0.01)
+
+
 def test_limits_checked_before_anything_moves():
     with ac.Arm.simulated(1) as arm:
         arm.torque_on()
