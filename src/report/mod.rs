@@ -320,10 +320,12 @@ pub fn write_report(inputs: &ReportInputs, dir: &Path) -> Result<PathBuf> {
             o,
             "### Running it\n\nThe 5-knot trajectory sampled at 100 Hz and sent to the simulated \
              AX-12A arm (Protocol 1.0 bus at 1 Mbps on a virtual clock): {} of {} cycles, loop rate \
-             {:.1} Hz. Commanded minus measured joint angles, max ({:.4}, {:.4}, {:.4}, {:.4}) rad, \
+             {:.1} Hz. Planned minus measured joint angles, max ({:.4}, {:.4}, {:.4}, {:.4}) rad, \
              rms ({:.4}, {:.4}, {:.4}, {:.4}) rad; the measured tip is up to {:.2} mm (rms {:.2} mm) \
-             from the commanded one and up to {:.2} mm from the exact circle: the servos' \
-             proportional compliance lags behind the goals.\n",
+             from the planned one and up to {:.2} mm from the exact circle. The goals led the plan \
+             by {:.0} ms and carried an integral correction of the servos' sag (gain {:.1}/s): \
+             their proportional compliance lags behind the goals and sags under the arm's \
+             weight (one step of the AX-12A's encoder is 0.29 degrees).\n",
             r.cycles,
             r.planned_cycles,
             r.loop_rate_hz,
@@ -337,7 +339,9 @@ pub fn write_report(inputs: &ReportInputs, dir: &Path) -> Result<PathBuf> {
             r.rms_joint_error_rad[3],
             r.max_tip_error_mm,
             r.rms_tip_error_mm,
-            r.max_circle_error_mm
+            r.max_circle_error_mm,
+            r.lead_ms,
+            r.tracking_gain
         );
     }
 
