@@ -29,7 +29,7 @@ use crate::model::{ArmModel, Joints};
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Family {
     /// `sin alpha1`, +-1.
-    s: f64,
+    pub(crate) s: f64,
     a1: f64,
     /// a2, a3 (a4 is not needed: the last origin carries no joint).
     a: [f64; 2],
