@@ -153,10 +153,11 @@ impl PlanConfig {
 /// Condition number and smallest singular value of the stylus Jacobian with its linear
 /// rows in millimetres (the report's units), so that the linear and angular rows weigh
 /// alike for this arm. The singular values are the square roots of the extreme eigenvalues
-/// of the 4x4 Gram matrix `J^T J`. When the base joint is decoupled from the others (its
-/// row and column of `J^T J` vanish, as for every arm with a vertical base and parallel
-/// joints 2..4), the 3x3 block is solved in closed form; otherwise by nalgebra's symmetric
-/// eigensolver. Either way the relative error is about `1e-16 * condition^2` (1e-11 for
+/// of the 4x4 Gram matrix `J^T J`. When the base joint is decoupled from the others (the
+/// off-diagonal entries of its row of `J^T J` vanish, as for every arm with a vertical base
+/// and parallel joints 2..4), the 3x3 block's extreme eigenvalues come from its
+/// characteristic polynomial (Newton's method, see below); otherwise from nalgebra's
+/// symmetric eigensolver. Either way the relative error is about `1e-16 * condition^2` (1e-11 for
 /// this arm's condition numbers of about 350).
 pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
     check_finite(j.as_slice(), "Jacobian")?;
