@@ -48,15 +48,17 @@ struct ComTerms {
     mass: [f64; 4],
 }
 
+/// The joint axes z0..z3 and origins o0..o3 (joint j turns about `z[j]` through `o[j]`).
+#[inline]
+fn axes(kin: &Kinematics) -> ([Vector3<f64>; 4], [Vector3<f64>; 4]) {
+    let z = core::array::from_fn(|j| kin.frames[j].rotation.matrix().column(2).into_owned());
+    let o = core::array::from_fn(|j| kin.frames[j].translation.vector);
+    (z, o)
+}
+
 #[inline]
 fn com_terms(model: &ArmModel, kin: &Kinematics) -> ComTerms {
-    let mut z = [Vector3::zeros(); 4];
-    let mut o = [Vector3::zeros(); 4];
-    for j in 0..4 {
-        let f = &kin.frames[j];
-        z[j] = f.rotation.matrix().column(2).into_owned();
-        o[j] = f.translation.vector;
-    }
+    let (z, o) = axes(kin);
     let mut pc = [Vector3::zeros(); 4];
     let mut jv = [[Vector3::zeros(); 4]; 4];
     let mut iz = [[Vector3::zeros(); 4]; 4];
@@ -133,13 +135,7 @@ pub fn mass_matrix_at(model: &ArmModel, q: &Joints) -> MassMatrix {
 fn mass_matrix_general(model: &ArmModel, kin: &Kinematics) -> MassMatrix {
     // The rotational part in each link's own axes, z_a . R I R^T z_b = (R^T z_a) . I (R^T z_b):
     // no rotated inertia tensors to form.
-    let mut z = [Vector3::zeros(); 4];
-    let mut o = [Vector3::zeros(); 4];
-    for j in 0..4 {
-        let f = &kin.frames[j];
-        z[j] = f.rotation.matrix().column(2).into_owned();
-        o[j] = f.translation.vector;
-    }
+    let (z, o) = axes(kin);
     let mut d = MassMatrix::zeros();
     for i in 0..4 {
         let link = &model.links[i];
@@ -399,16 +395,11 @@ pub(crate) fn gravity_trig(model: &ArmModel, kin: &Kinematics, trig: &JointTrig)
 #[inline]
 fn gravity_general(model: &ArmModel, kin: &Kinematics) -> Joints {
     // Only the centres of mass are needed: skip the Jacobians.
-    let mut z = [Vector3::zeros(); 4];
-    let mut o = [Vector3::zeros(); 4];
-    let mut pc = [Vector3::zeros(); 4];
-    for j in 0..4 {
-        let f = &kin.frames[j];
-        z[j] = f.rotation.matrix().column(2).into_owned();
-        o[j] = f.translation.vector;
+    let (z, o) = axes(kin);
+    let pc = core::array::from_fn(|j| {
         let n = &kin.frames[j + 1];
-        pc[j] = n.translation.vector + n.rotation.matrix() * model.links[j].com;
-    }
+        n.translation.vector + n.rotation.matrix() * model.links[j].com
+    });
     gravity_from(model, &z, &o, &pc)
 }
 
