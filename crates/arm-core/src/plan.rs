@@ -168,18 +168,13 @@ pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
         1.0e6 * lin + ang
     };
     let g00 = gram(0, 0);
+    let (g12, g13, g23) = (gram(1, 2), gram(1, 3), gram(2, 3));
+    #[rustfmt::skip]
     let block = Matrix3::new(
-        gram(1, 1),
-        gram(1, 2),
-        gram(1, 3),
-        0.0,
-        gram(2, 2),
-        gram(2, 3),
-        0.0,
-        0.0,
-        gram(3, 3),
+        gram(1, 1), g12, g13,
+        g12, gram(2, 2), g23,
+        g13, g23, gram(3, 3),
     );
-    let block = Matrix3::from_fn(|r, c| if r <= c { block[(r, c)] } else { block[(c, r)] });
     let scale = g00.max(block.diagonal().max());
     let off = [gram(0, 1), gram(0, 2), gram(0, 3)];
     let (lo, hi) = if off.iter().all(|x| x.abs() <= 1e-13 * scale) {
