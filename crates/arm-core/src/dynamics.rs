@@ -20,7 +20,7 @@
 use nalgebra::{Cholesky, Matrix4, Vector3};
 
 use crate::error::{Error, check_finite};
-use crate::fk::{JointTrig, Kinematics, forward};
+use crate::fk::{Kinematics, forward};
 use crate::model::{ArmModel, Joints};
 use crate::planar::{self, Family, PlaneAngles};
 use crate::rnea::{dynamics_trig, rnea, rnea_trig};
@@ -380,15 +380,6 @@ pub fn gravity_at(model: &ArmModel, q: &Joints) -> Joints {
     match Family::of(model) {
         Some(f) => planar::gravity(&f, model, &PlaneAngles::from_q(model, q), q[0]),
         None => gravity_general(model, &forward(model, q)),
-    }
-}
-
-/// [`gravity`] with the joints' sines and cosines given as well as the frames.
-#[inline]
-pub(crate) fn gravity_trig(model: &ArmModel, kin: &Kinematics, trig: &JointTrig) -> Joints {
-    match Family::of(model) {
-        Some(f) => planar::gravity(&f, model, &PlaneAngles::from_joint_trig(trig), kin.q[0]),
-        None => gravity_general(model, kin),
     }
 }
 

@@ -12,13 +12,14 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::circle::{Circle, circle_configurations};
-use crate::dynamics::{AX12A_STALL_TORQUE, gravity_trig};
+use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
 use crate::error::{Error, check_finite};
-use crate::fk::{Kinematics, forward, forward_trig, joint_trig};
+use crate::fk::{forward, forward_trig, joint_trig};
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
 use crate::jacobian::{Jacobian, jacobian_stylus};
 use crate::math::sqrt;
 use crate::model::{ArmModel, Joints};
+use crate::planar::{self, Family, PlaneAngles, StylusLevers};
 use crate::rnea::rnea_trig;
 use crate::trajectory::{
     CubicSpline, JointState, QuinticTrajectory, SplineEnds, State, TaskSolver, TipKnot, joint_knots,
@@ -161,38 +162,97 @@ impl PlanConfig {
 /// this arm's condition numbers of about 350).
 pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
     check_finite(j.as_slice(), "Jacobian")?;
-    // The Gram matrix of J with its linear rows in mm: 1e6 Jv_a . Jv_b + Jw_a . Jw_b.
-    let gram = |a: usize, b: usize| {
-        let lin = j[(0, a)] * j[(0, b)] + j[(1, a)] * j[(1, b)] + j[(2, a)] * j[(2, b)];
-        let ang = j[(3, a)] * j[(3, b)] + j[(4, a)] * j[(4, b)] + j[(5, a)] * j[(5, b)];
-        1.0e6 * lin + ang
+    Ok(Gram::of_jacobian(j).condition())
+}
+
+/// The Gram matrix `J^T J` of a stylus Jacobian with its linear rows in mm:
+/// `1e6 Jv_a . Jv_b + Jw_a . Jw_b`, kept as the base joint's diagonal entry, the rest of
+/// its row, and the upper triangle of the block of joints 2..4.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Gram {
+    pub(crate) g00: f64,
+    pub(crate) off: [f64; 3],
+    /// `(1,1) (1,2) (1,3) (2,2) (2,3) (3,3)`.
+    pub(crate) block: [f64; 6],
+}
+
+/// Points computed before their condition numbers (see [`plan_into`]).
+const CHUNK: usize = 8;
+
+impl Gram {
+    const ZERO: Gram = Gram {
+        g00: 0.0,
+        off: [0.0; 3],
+        block: [0.0; 6],
     };
-    let g00 = gram(0, 0);
-    let (g12, g13, g23) = (gram(1, 2), gram(1, 3), gram(2, 3));
-    #[rustfmt::skip]
-    let block = Matrix3::new(
-        gram(1, 1), g12, g13,
-        g12, gram(2, 2), g23,
-        g13, g23, gram(3, 3),
-    );
-    let scale = g00.max(block.diagonal().max());
-    let off = [gram(0, 1), gram(0, 2), gram(0, 3)];
-    let (lo, hi) = if off.iter().all(|x| x.abs() <= 1e-13 * scale) {
-        let (l, h) = sym3_extreme_eigenvalues(&block);
-        (l.min(g00), h.max(g00))
-    } else {
-        let g = nalgebra::Matrix4::from_fn(gram);
-        let eig = g.symmetric_eigenvalues();
-        (eig.min(), eig.max())
-    };
-    let lo = lo.max(0.0);
-    // cond = sqrt(hi / lo): one root instead of two before the division.
-    let condition = if lo > 0.0 {
-        sqrt(hi / lo)
-    } else {
-        f64::INFINITY
-    };
-    Ok((condition, sqrt(lo)))
+
+    fn of_jacobian(j: &Jacobian) -> Gram {
+        let gram = |a: usize, b: usize| {
+            let lin = j[(0, a)] * j[(0, b)] + j[(1, a)] * j[(1, b)] + j[(2, a)] * j[(2, b)];
+            let ang = j[(3, a)] * j[(3, b)] + j[(4, a)] * j[(4, b)] + j[(5, a)] * j[(5, b)];
+            1.0e6 * lin + ang
+        };
+        Gram {
+            g00: gram(0, 0),
+            off: [gram(0, 1), gram(0, 2), gram(0, 3)],
+            block: [
+                gram(1, 1),
+                gram(1, 2),
+                gram(1, 3),
+                gram(2, 2),
+                gram(2, 3),
+                gram(3, 3),
+            ],
+        }
+    }
+
+    /// `Err(NonFinite)` when an entry is NaN or infinite.
+    fn checked(self) -> Result<Gram, Error> {
+        let sum = self.g00 + self.off.iter().sum::<f64>() + self.block.iter().sum::<f64>();
+        if !sum.is_finite() {
+            let mut all = [0.0; 10];
+            all[0] = self.g00;
+            all[1..4].copy_from_slice(&self.off);
+            all[4..].copy_from_slice(&self.block);
+            check_finite(&all, "Jacobian")?;
+        }
+        Ok(self)
+    }
+
+    /// Condition number and smallest singular value (see [`condition_mm`]).
+    fn condition(&self) -> (f64, f64) {
+        let b = &self.block;
+        #[rustfmt::skip]
+        let block = Matrix3::new(
+            b[0], b[1], b[2],
+            b[1], b[3], b[4],
+            b[2], b[4], b[5],
+        );
+        let g00 = self.g00;
+        let scale = g00.max(b[0]).max(b[3]).max(b[5]);
+        let (lo, hi) = if self.off.iter().all(|x| x.abs() <= 1e-13 * scale) {
+            let (l, h) = sym3_extreme_eigenvalues(&block);
+            (l.min(g00), h.max(g00))
+        } else {
+            let mut g = nalgebra::Matrix4::zeros();
+            g[(0, 0)] = g00;
+            for k in 0..3 {
+                g[(0, k + 1)] = self.off[k];
+                g[(k + 1, 0)] = self.off[k];
+            }
+            g.fixed_view_mut::<3, 3>(1, 1).copy_from(&block);
+            let eig = g.symmetric_eigenvalues();
+            (eig.min(), eig.max())
+        };
+        let lo = lo.max(0.0);
+        // cond = sqrt(hi / lo): one root instead of two before the division.
+        let condition = if lo > 0.0 {
+            sqrt(hi / lo)
+        } else {
+            f64::INFINITY
+        };
+        (condition, sqrt(lo))
+    }
 }
 
 /// Smallest and largest eigenvalue of a symmetric positive semi-definite 3x3 matrix, from
@@ -503,15 +563,72 @@ fn capacity(needed: usize, capacity: usize) -> Result<(), Error> {
     }
 }
 
-/// `J^T F` (N m) for a weight of `payload` newtons along gravity at the stylus tip.
-fn payload_torques(model: &ArmModel, j: &Jacobian, payload: f64) -> Joints {
+/// The payload's weight as a force (N, base frame): `payload` newtons along gravity.
+fn payload_force(model: &ArmModel, payload: f64) -> Vector3<f64> {
     let gn = model.gravity.norm();
-    let f = if gn > 0.0 {
+    if gn > 0.0 {
         model.gravity * (payload / gn)
     } else {
         Vector3::zeros()
+    }
+}
+
+/// What a configuration or sample needs of its kinematics and dynamics.
+struct PointTerms {
+    /// The stylus tip, base frame.
+    tip: Vector3<f64>,
+    gram: Gram,
+    /// `J^T F` of the payload.
+    tau_payload: Joints,
+    /// g(q).
+    tau_gravity: Joints,
+    /// `D q'' + C q' + g` when rates were given, else zero.
+    tau: Joints,
+}
+
+/// [`PointTerms`] at `q` (rates `qd`, `qdd` for the inverse dynamics): for arms of the
+/// closed-form family straight from the plane angles (see [`crate::planar`]), for other
+/// arms from the frames and the stylus Jacobian. One set of sines and cosines serves all.
+fn point_terms(
+    model: &ArmModel,
+    family: Option<&Family>,
+    q: &Joints,
+    rates: Option<(&Joints, &Joints)>,
+    payload: &Vector3<f64>,
+) -> Result<PointTerms, Error> {
+    let trig = joint_trig(model, q);
+    if let Some(f) = family {
+        let a = PlaneAngles::from_joint_trig(&trig);
+        let gp = planar::in_plane_frame(f, &model.gravity, trig[0]);
+        let levers = StylusLevers::new(f, model, &a);
+        let tau = match rates {
+            Some((qd, qdd)) => planar::inverse_dynamics(f, model, &a, &gp, qd, qdd),
+            None => Joints::zeros(),
+        };
+        return Ok(PointTerms {
+            tip: levers.tip_in_base(model, trig[0]),
+            gram: levers.gram_mm().checked()?,
+            tau_payload: levers.transpose_times(&planar::in_plane_frame(f, payload, trig[0])),
+            tau_gravity: planar::gravity_in_plane(f, model, &a, &gp),
+            tau,
+        });
+    }
+    let kin = forward_trig(model, q, &trig);
+    // The stylus tip: frame 4 applied to the tool's origin.
+    let tip = (kin.tip() * nalgebra::Point3::from(model.tool.translation.vector)).coords;
+    let jac = jacobian_stylus(model, &kin);
+    check_finite(jac.as_slice(), "Jacobian")?;
+    let tau = match rates {
+        Some((qd, qdd)) => rnea_trig(model, &trig, qd, qdd, &model.gravity),
+        None => Joints::zeros(),
     };
-    j.fixed_view::<3, 4>(0, 0).transpose() * f
+    Ok(PointTerms {
+        tip,
+        gram: Gram::of_jacobian(&jac),
+        tau_payload: jac.fixed_view::<3, 4>(0, 0).transpose() * payload,
+        tau_gravity: gravity(model, &kin),
+        tau,
+    })
 }
 
 /// Compute the whole plan. Fails with [`Error::Capacity`] when the configuration, knot or
@@ -575,21 +692,32 @@ pub fn plan_into<const K: usize, const S: usize>(
     let mut qs = [Joints::zeros(); K];
     let nc = cfg.configurations;
     circle_configurations(model, circle, cfg.pitch, cfg.branch, &mut qs[..nc])?;
+    let family = Family::of(model);
+    let payload = payload_force(model, cfg.payload);
     let mut circle_conditioning = Conditioning::new();
-    for (j, (slot, q)) in out.configs.iter_mut().zip(qs.iter()).take(nc).enumerate() {
-        let trig = joint_trig(model, q);
-        let kin = forward_trig(model, q, &trig);
-        let jac = jacobian_stylus(model, &kin);
-        let (condition, sigma_min) = condition_mm(&jac).map_err(|e| e.at(j))?;
-        circle_conditioning.add(condition, sigma_min, cfg.singular_threshold);
-        *slot = ConfigPoint {
-            phi: Circle::sample_angle(j, nc),
-            q: *q,
-            condition,
-            sigma_min,
-            tau_payload: payload_torques(model, &jac, cfg.payload),
-            tau_gravity: gravity_trig(model, &kin, &trig),
-        };
+    let mut grams = [Gram::ZERO; CHUNK];
+    for (c, (chunk, qs)) in out.configs[..nc]
+        .chunks_mut(CHUNK)
+        .zip(qs[..nc].chunks(CHUNK))
+        .enumerate()
+    {
+        for (k, (slot, q)) in chunk.iter_mut().zip(qs).enumerate() {
+            let j = c * CHUNK + k;
+            let pt = point_terms(model, family.as_ref(), q, None, &payload).map_err(|e| e.at(j))?;
+            grams[k] = pt.gram;
+            *slot = ConfigPoint {
+                phi: Circle::sample_angle(j, nc),
+                q: *q,
+                condition: 0.0,
+                sigma_min: 0.0,
+                tau_payload: pt.tau_payload,
+                tau_gravity: pt.tau_gravity,
+            };
+        }
+        for (slot, gram) in chunk.iter_mut().zip(&grams) {
+            (slot.condition, slot.sigma_min) = gram.condition();
+            circle_conditioning.add(slot.condition, slot.sigma_min, cfg.singular_threshold);
+        }
     }
 
     // Knots: evenly spaced on the circle, tangent velocity, at rest at both ends.
@@ -665,72 +793,80 @@ pub fn plan_into<const K: usize, const S: usize>(
     let mut deviation = Deviation::default();
     let mut sum_sq = 0.0;
     let mut prev_q = knots[0].q;
-    for (i, slot) in out.samples.iter_mut().take(ns).enumerate() {
-        let t = total * (i as f64) / ((ns - 1) as f64);
-        let (state, solved) = match path {
-            JointPath::Quintic(traj) => (traj.eval(t), None),
-            JointPath::JointSpline(sp, law) => {
-                let phi = law.eval(t);
-                let g = sp.eval(phi.q[0]);
-                let (pd, pdd) = (phi.qd[0], phi.qdd[0]);
-                let s = State {
-                    q: g.q,
-                    qd: g.qd * pd,
-                    qdd: g.qdd * (pd * pd) + g.qd * pdd,
-                };
-                (s, None)
-            }
-            JointPath::TaskSpline(sp, law) => {
-                let phi = law.eval(t);
-                let g = sp.eval(phi.q[0]);
-                let (pd, pdd) = (phi.qd[0], phi.qdd[0]);
-                let tip = State {
-                    q: g.q,
-                    qd: g.qd * pd,
-                    qdd: g.qdd * (pd * pd) + g.qd * pdd,
-                };
-                let (s, k) = task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?;
-                (s, Some(k))
-            }
-            JointPath::ExactCircle(law) => {
-                let phi = law.eval(t);
-                let (p, pd, pdd) = (phi.q[0], phi.qd[0], phi.qdd[0]);
-                let tip = State {
-                    q: circle.point(p),
-                    qd: circle.tangent(p) * pd,
-                    qdd: circle.tangent(p) * pdd + circle.curvature_vector(p) * (pd * pd),
-                };
-                let (s, k) = task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?;
-                (s, Some(k))
-            }
-        };
-        // One set of sines and cosines serves the kinematics and the dynamics.
-        let trig = joint_trig(model, &state.q);
-        let kin = solved.unwrap_or_else(|| forward_trig(model, &state.q, &trig));
-        prev_q = state.q;
-        // The stylus tip: frame 4 applied to the tool's origin.
-        let tip = kin.tip() * nalgebra::Point3::from(model.tool.translation.vector);
-        let tip = tip.coords;
-        let dev = circle_distance(circle, &tip);
-        sum_sq += dev * dev;
-        if dev > deviation.max {
-            deviation.max = dev;
-            deviation.worst_sample = i;
+    let mut grams = [Gram::ZERO; CHUNK];
+    for (c, chunk) in out.samples[..ns].chunks_mut(CHUNK).enumerate() {
+        for (k, slot) in chunk.iter_mut().enumerate() {
+            let i = c * CHUNK + k;
+            let t = total * (i as f64) / ((ns - 1) as f64);
+            let state = match path {
+                JointPath::Quintic(traj) => traj.eval(t),
+                JointPath::JointSpline(sp, law) => {
+                    let phi = law.eval(t);
+                    let g = sp.eval(phi.q[0]);
+                    let (pd, pdd) = (phi.qd[0], phi.qdd[0]);
+                    State {
+                        q: g.q,
+                        qd: g.qd * pd,
+                        qdd: g.qdd * (pd * pd) + g.qd * pdd,
+                    }
+                }
+                JointPath::TaskSpline(sp, law) => {
+                    let phi = law.eval(t);
+                    let g = sp.eval(phi.q[0]);
+                    let (pd, pdd) = (phi.qd[0], phi.qdd[0]);
+                    let tip = State {
+                        q: g.q,
+                        qd: g.qd * pd,
+                        qdd: g.qdd * (pd * pd) + g.qd * pdd,
+                    };
+                    task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?
+                }
+                JointPath::ExactCircle(law) => {
+                    let phi = law.eval(t);
+                    let (p, pd, pdd) = (phi.q[0], phi.qd[0], phi.qdd[0]);
+                    let tip = State {
+                        q: circle.point(p),
+                        qd: circle.tangent(p) * pd,
+                        qdd: circle.tangent(p) * pdd + circle.curvature_vector(p) * (pd * pd),
+                    };
+                    task_space_state(model, cfg, &tip, &prev_q).map_err(|e| e.at(i))?
+                }
+            };
+            prev_q = state.q;
+            let pt = point_terms(
+                model,
+                family.as_ref(),
+                &state.q,
+                Some((&state.qd, &state.qdd)),
+                &payload,
+            )
+            .map_err(|e| e.at(i))?;
+            grams[k] = pt.gram;
+            *slot = Sample {
+                t,
+                state,
+                tip: pt.tip,
+                deviation: 0.0,
+                condition: 0.0,
+                sigma_min: 0.0,
+                tau: pt.tau,
+                tau_gravity: pt.tau_gravity,
+                tau_payload: pt.tau_payload,
+            };
         }
-        let jac = jacobian_stylus(model, &kin);
-        let (condition, sigma_min) = condition_mm(&jac).map_err(|e| e.at(i))?;
-        path_conditioning.add(condition, sigma_min, cfg.singular_threshold);
-        *slot = Sample {
-            t,
-            state,
-            tip,
-            deviation: dev,
-            condition,
-            sigma_min,
-            tau: rnea_trig(model, &trig, &state.qd, &state.qdd, &model.gravity),
-            tau_gravity: gravity_trig(model, &kin, &trig),
-            tau_payload: payload_torques(model, &jac, cfg.payload),
-        };
+        // Condition numbers and distances are chains of dependent divisions and roots:
+        // a pass of their own lets the processor overlap consecutive samples.
+        for (k, slot) in chunk.iter_mut().enumerate() {
+            (slot.condition, slot.sigma_min) = grams[k].condition();
+            path_conditioning.add(slot.condition, slot.sigma_min, cfg.singular_threshold);
+            let dev = circle_distance(circle, &slot.tip);
+            slot.deviation = dev;
+            sum_sq += dev * dev;
+            if dev > deviation.max {
+                deviation.max = dev;
+                deviation.worst_sample = c * CHUNK + k;
+            }
+        }
     }
     deviation.rms = sqrt(sum_sq / ns as f64);
     out.torques = torque_peaks(&out.samples[..ns], cfg.stall_torque);
@@ -751,7 +887,7 @@ fn task_space_state(
     cfg: &PlanConfig,
     tip: &State<3>,
     prev: &Joints,
-) -> Result<(JointState, Kinematics), Error> {
+) -> Result<JointState, Error> {
     let target = TipTarget {
         position: tip.q,
         pitch: cfg.pitch,
@@ -765,7 +901,7 @@ fn task_space_state(
     let solver = TaskSolver::new(model, &kin)?;
     let qd = solver.solve(&tip.qd, 0.0)?;
     let qdd = solver.acceleration(model, &kin, &qd, &tip.qdd, 0.0)?;
-    Ok((State { q, qd, qdd }, kin))
+    Ok(State { q, qd, qdd })
 }
 
 fn torque_peaks(samples: &[Sample], stall: f64) -> TorquePeaks {

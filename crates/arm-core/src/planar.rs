@@ -121,6 +121,24 @@ struct PlaneInertia {
     zz: f64,
 }
 
+impl PlaneInertia {
+    /// The components of `Rz(phi) I Rz(phi)^T` for `cos phi = c`, `sin phi = s` (the
+    /// tensor's off-diagonal pairs averaged).
+    #[inline(always)]
+    fn of(i: &nalgebra::Matrix3<f64>, c: f64, s: f64) -> PlaneInertia {
+        let (ixx, iyy, ixy) = (i[(0, 0)], i[(1, 1)], 0.5 * (i[(0, 1)] + i[(1, 0)]));
+        let (ixz, iyz) = (0.5 * (i[(0, 2)] + i[(2, 0)]), 0.5 * (i[(1, 2)] + i[(2, 1)]));
+        let (cc, ss, cs) = (c * c, s * s, c * s);
+        PlaneInertia {
+            xy: cs * (ixx - iyy) + (cc - ss) * ixy,
+            xz: c * ixz - s * iyz,
+            yy: ss * ixx + 2.0 * cs * ixy + cc * iyy,
+            yz: s * ixz + c * iyz,
+            zz: i[(2, 2)],
+        }
+    }
+}
+
 /// Every link's CoM (frame 1), its levers and rotated inertia.
 #[derive(Clone, Copy)]
 struct Terms {
@@ -185,17 +203,7 @@ fn terms(f: &Family, model: &ArmModel, a: &PlaneAngles) -> Terms {
             let oj = if j == 1 { [0.0, 0.0] } else { o[j - 1] };
             t.r[l][j] = [px - oj[0], py - oj[1]];
         }
-        let i = &link.inertia;
-        let (ixx, iyy, ixy) = (i[(0, 0)], i[(1, 1)], 0.5 * (i[(0, 1)] + i[(1, 0)]));
-        let (ixz, iyz) = (0.5 * (i[(0, 2)] + i[(2, 0)]), 0.5 * (i[(1, 2)] + i[(2, 1)]));
-        let (cc, ss, cs) = (c * c, s * s, c * s);
-        t.inertia[l] = PlaneInertia {
-            xy: cs * (ixx - iyy) + (cc - ss) * ixy,
-            xz: c * ixz - s * iyz,
-            yy: ss * ixx + 2.0 * cs * ixy + cc * iyy,
-            yz: s * ixz + c * iyz,
-            zz: i[(2, 2)],
-        };
+        t.inertia[l] = PlaneInertia::of(&link.inertia, c, s);
         t.mass[l] = link.mass;
     }
     t
@@ -296,25 +304,41 @@ pub(crate) fn coriolis_matrix(
     coriolis_of(&mass_derivatives_upper(f, &terms(f, model, a)), qd)
 }
 
+/// A base-frame vector `v` in frame 1, `R01^T v`, given `(sin, cos)` of joint 1's angle
+/// (offset included): `Rx(alpha1)^T Rz(theta1)^T v` with `cos alpha1 = 0`.
+#[inline(always)]
+pub(crate) fn in_plane_frame(f: &Family, v: &Vector3<f64>, (s1, c1): (f64, f64)) -> Vector3<f64> {
+    let (u, w) = (c1 * v.x + s1 * v.y, c1 * v.y - s1 * v.x);
+    Vector3::new(u, f.s * v.z, -f.s * w)
+}
+
 /// Gravity in frame 1: `R01^T gravity`. Needs q1 only for a horizontal component.
 #[inline]
 fn plane_gravity(f: &Family, model: &ArmModel, q1: f64) -> Vector3<f64> {
     let g = &model.gravity;
-    let (u, v) = if g.x == 0.0 && g.y == 0.0 {
-        (0.0, 0.0)
+    let trig = if g.x == 0.0 && g.y == 0.0 {
+        (0.0, 1.0)
     } else {
-        let (s1, c1) = sin_cos(q1 + model.dh[0].theta_offset);
-        (c1 * g.x + s1 * g.y, c1 * g.y - s1 * g.x)
+        sin_cos(q1 + model.dh[0].theta_offset)
     };
-    // Rx(alpha1)^T (u, v, gz) with cos alpha1 = 0.
-    Vector3::new(u, f.s * g.z, -f.s * v)
+    in_plane_frame(f, g, trig)
 }
 
 /// `g_j = -z_j . (W_j x gravity)` with `W_j = sum_{l >= j} m_l (p_l - o_j)`, in frame 1:
 /// for joints 2..4 the in-plane components of the mass moments, accumulated from the tip.
 #[inline]
 pub(crate) fn gravity(f: &Family, model: &ArmModel, a: &PlaneAngles, q1: f64) -> Joints {
-    let gp = plane_gravity(f, model, q1);
+    gravity_in_plane(f, model, a, &plane_gravity(f, model, q1))
+}
+
+/// [`gravity`] with gravity already in frame 1 (`gp`).
+#[inline]
+pub(crate) fn gravity_in_plane(
+    f: &Family,
+    model: &ArmModel,
+    a: &PlaneAngles,
+    gp: &Vector3<f64>,
+) -> Joints {
     let o = origins(f, model, a);
     let mut tau = Joints::zeros();
     let (mut sx, mut sy, mut mass) = (0.0, 0.0, 0.0);
@@ -354,4 +378,212 @@ pub(crate) fn lagrangian(
         coriolis_of(&mass_derivatives_upper(f, &t), qd),
         gravity(f, model, a, q[0]),
     )
+}
+
+/// Recursive Newton-Euler inverse dynamics with every vector in frame 1 (the same
+/// recursion as [`crate::rnea`], without a rotation per link): link l turns with
+/// `w = (0, s q1', phi_l')` and `w' = (s q1' phi_l', s q1'', phi_l'')`, its origins and
+/// centre of mass lie at known points of the plane (z = the CoM's own z), and only the
+/// z components of the moments about the parallel axes (joints 2..4) and the y components
+/// about the base axis `(0, s, 0)` are needed. `gp` is gravity in frame 1.
+#[inline]
+pub(crate) fn inverse_dynamics(
+    f: &Family,
+    model: &ArmModel,
+    a: &PlaneAngles,
+    gp: &Vector3<f64>,
+    qd: &Joints,
+    qdd: &Joints,
+) -> Joints {
+    let s = f.s;
+    let o = origins(f, model, a);
+    let mut ne = NewtonEuler {
+        wy: s * qd[0],
+        dwy: s * qdd[0],
+        wz: 0.0,
+        dwz: 0.0,
+        acc: [-gp.x, -gp.y, -gp.z],
+        pivot: [-f.a1, -s * model.dh[0].d],
+        a1: f.a1,
+    };
+    // Written out link by link (a loop keeps its arrays on the stack).
+    let l1 = ne.link(model, &o, 0, (1.0, 0.0), o[0]);
+    ne.turn(qd[1], qdd[1]);
+    let l2 = ne.link(model, &o, 1, (a.c[0], a.s[0]), o[1]);
+    ne.turn(qd[2], qdd[2]);
+    let l3 = ne.link(model, &o, 2, (a.c[1], a.s[1]), o[2]);
+    ne.turn(qd[3], qdd[3]);
+    let l4 = ne.link(model, &o, 3, (a.c[2], a.s[2]), o[3]);
+    // Back from the tip: about the axis through o_j, subtract o_j x (the forces beyond).
+    let about = |oj: [f64; 2], (fx, fy, mz): (f64, f64, f64)| mz - (oj[0] * fy - oj[1] * fx);
+    let sum = |x: (f64, f64, f64), y: (f64, f64, f64)| (x.0 + y.0, x.1 + y.1, x.2 + y.2);
+    let beyond3 = l4.plane;
+    let beyond2 = sum(beyond3, l3.plane);
+    let beyond1 = sum(beyond2, l2.plane);
+    Joints::new(
+        s * (l1.base + l2.base + l3.base + l4.base),
+        beyond1.2,
+        about(o[1], beyond2),
+        about(o[2], beyond3),
+    )
+}
+
+/// The outward recursion of [`inverse_dynamics`]: the angular velocity `(0, wy, wz)` and
+/// acceleration `(wy wz, dwy, dwz)` of the current link, and the acceleration of its
+/// pivot (the point of its joint's axis in the plane).
+struct NewtonEuler {
+    wy: f64,
+    dwy: f64,
+    wz: f64,
+    dwz: f64,
+    acc: [f64; 3],
+    pivot: [f64; 2],
+    a1: f64,
+}
+
+/// One link's share of the torques: `plane` = (force x, force y, moment about the z axis
+/// through o1), `base` = its moment about the base axis (before the sign `s`).
+struct LinkShare {
+    plane: (f64, f64, f64),
+    base: f64,
+}
+
+impl NewtonEuler {
+    /// `dw x r + w x (w x r)`.
+    #[inline(always)]
+    fn rigid(&self, r: [f64; 3]) -> [f64; 3] {
+        let (wy, wz, dwy, dwz) = (self.wy, self.wz, self.dwy, self.dwz);
+        let dwx = wy * wz;
+        let u = [wy * r[2] - wz * r[1], wz * r[0], -wy * r[0]];
+        [
+            dwy * r[2] - dwz * r[1] + wy * u[2] - wz * u[1],
+            dwz * r[0] - dwx * r[2] + wz * u[0],
+            dwx * r[1] - dwy * r[0] - wy * u[0],
+        ]
+    }
+
+    /// The next joint (parallel, about e_z) turns at `qd` with `qdd`.
+    #[inline(always)]
+    fn turn(&mut self, qd: f64, qdd: f64) {
+        self.wz += qd;
+        self.dwz += qdd;
+    }
+
+    /// Link `l`, turned by `(cos, sin)` of its plane angle, with its far origin at `next`;
+    /// moves the pivot there.
+    #[inline(always)]
+    fn link(
+        &mut self,
+        model: &ArmModel,
+        o: &[[f64; 2]; 4],
+        l: usize,
+        (c, sn): (f64, f64),
+        next: [f64; 2],
+    ) -> LinkShare {
+        let link = &model.links[l];
+        let com = &link.com;
+        let (px, py) = (
+            o[l][0] + c * com.x - sn * com.y,
+            o[l][1] + sn * com.x + c * com.y,
+        );
+        let pz = com.z;
+        let r = self.rigid([px - self.pivot[0], py - self.pivot[1], pz]);
+        let m = link.mass;
+        let acc = &self.acc;
+        let force = [
+            m * (acc[0] + r[0]),
+            m * (acc[1] + r[1]),
+            m * (acc[2] + r[2]),
+        ];
+        let i = PlaneInertia::of(&link.inertia, c, sn);
+        let (wy, wz) = (self.wy, self.wz);
+        let dwx = wy * wz;
+        let iwx = i.xy * wy + i.xz * wz;
+        let ny = i.xy * dwx + i.yy * self.dwy + i.yz * self.dwz + wz * iwx;
+        let nz = i.xz * dwx + i.yz * self.dwy + i.zz * self.dwz - wy * iwx;
+        if l < 3 {
+            let r = self.rigid([next[0] - self.pivot[0], next[1] - self.pivot[1], 0.0]);
+            self.acc = [acc[0] + r[0], acc[1] + r[1], acc[2] + r[2]];
+            self.pivot = next;
+        }
+        LinkShare {
+            plane: (force[0], force[1], nz + px * force[1] - py * force[0]),
+            base: ny + pz * force[0] - (px + self.a1) * force[2],
+        }
+    }
+}
+
+/// The stylus tip of an arm of the family in frame 1 and its levers about the joint axes:
+/// enough for the tip's position, the Gram matrix of the stylus Jacobian and `J^T F`
+/// without the frames or the 6x4 Jacobian. In frame 1 the Jacobian's columns are
+/// `(s Z, 0, -s X; 0, s, 0)` for the base joint (X, Z: the tip from the base axis) and
+/// `(-r_y, r_x, 0; 0, 0, 1)` for joints 2..4 (r: the tip from the joint's axis, in the
+/// plane); rotating all rows alike leaves `J^T J` and `J^T F` unchanged.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct StylusLevers {
+    s: f64,
+    /// The tip in frame 1.
+    p: [f64; 3],
+    /// The tip's x from the base axis (`p_x + a1`).
+    x0: f64,
+    /// In-plane vectors from the axes of joints 2..4 (through o1, o2, o3) to the tip.
+    r: [[f64; 2]; 3],
+}
+
+impl StylusLevers {
+    #[inline]
+    pub(crate) fn new(f: &Family, model: &ArmModel, a: &PlaneAngles) -> StylusLevers {
+        let o = origins(f, model, a);
+        let t = &model.tool.translation.vector;
+        let (c, s) = (a.c[2], a.s[2]);
+        let p = [
+            o[3][0] + c * t.x - s * t.y,
+            o[3][1] + s * t.x + c * t.y,
+            t.z,
+        ];
+        StylusLevers {
+            s: f.s,
+            p,
+            x0: p[0] + f.a1,
+            r: core::array::from_fn(|k| [p[0] - o[k][0], p[1] - o[k][1]]),
+        }
+    }
+
+    /// The tip in the base frame: `o1 + R01 p` with `(sin, cos)` of joint 1's angle
+    /// (offset included), `R01`'s columns `(c1, s1, 0)`, `(0, 0, s)`, `(s s1, -s c1, 0)`.
+    #[inline]
+    pub(crate) fn tip_in_base(&self, model: &ArmModel, (s1, c1): (f64, f64)) -> Vector3<f64> {
+        let sz = self.s * self.p[2];
+        Vector3::new(
+            self.x0 * c1 + sz * s1,
+            self.x0 * s1 - sz * c1,
+            model.dh[0].d + self.s * self.p[1],
+        )
+    }
+
+    /// `J^T J` with the linear rows in millimetres (see [`crate::plan::condition_mm`]).
+    #[inline]
+    pub(crate) fn gram_mm(&self) -> crate::plan::Gram {
+        let r = &self.r;
+        let pz = self.p[2];
+        let g = |j: usize, k: usize| 1.0e6 * dot2(&r[j], &r[k]) + 1.0;
+        crate::plan::Gram {
+            g00: 1.0e6 * (self.x0 * self.x0 + pz * pz) + 1.0,
+            off: core::array::from_fn(|k| -1.0e6 * self.s * pz * r[k][1]),
+            block: [g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)],
+        }
+    }
+
+    /// `J^T F` of the linear rows for a force given in frame 1, N m.
+    #[inline]
+    pub(crate) fn transpose_times(&self, force: &Vector3<f64>) -> Joints {
+        let fp = [force.x, force.y];
+        let r = &self.r;
+        Joints::new(
+            self.s * (self.p[2] * force.x - self.x0 * force.z),
+            cross2(&r[0], &fp),
+            cross2(&r[1], &fp),
+            cross2(&r[2], &fp),
+        )
+    }
 }

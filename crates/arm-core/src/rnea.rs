@@ -11,12 +11,12 @@
 //! assert!(tau[1].abs() < 0.01);
 //! ```
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 
 use crate::fk::JointTrig;
 use crate::math::{sin_cos, sin_cos_exact};
 use crate::model::{ArmModel, Joints};
-use crate::planar::Family;
+use crate::planar::{self, Family, PlaneAngles};
 
 /// Joint torques (N m) for positions `q` (rad), velocities `qd` (rad/s) and accelerations
 /// `qdd` (rad/s^2), gravity included: the left-hand side of the equation of motion.
@@ -84,112 +84,16 @@ pub(crate) fn rnea_trig(
     gravity: &Vector3<f64>,
 ) -> Joints {
     match Family::of(model) {
-        Some(f) => rnea_family(f.s, model, trig, qd, qdd, gravity),
+        Some(f) => planar::inverse_dynamics(
+            &f,
+            model,
+            &PlaneAngles::from_joint_trig(trig),
+            &planar::in_plane_frame(&f, gravity, trig[0]),
+            qd,
+            qdd,
+        ),
         None => rnea_chain(model, trig, qd, qdd, gravity),
     }
-}
-
-type V3 = [f64; 3];
-
-#[inline(always)]
-fn cross(a: V3, b: V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-#[inline(always)]
-fn add(a: V3, b: V3) -> V3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-#[inline(always)]
-fn mat_vec(m: &Matrix3<f64>, v: V3) -> V3 {
-    [
-        m[(0, 0)] * v[0] + m[(0, 1)] * v[1] + m[(0, 2)] * v[2],
-        m[(1, 0)] * v[0] + m[(1, 1)] * v[1] + m[(1, 2)] * v[2],
-        m[(2, 0)] * v[0] + m[(2, 1)] * v[1] + m[(2, 2)] * v[2],
-    ]
-}
-
-/// The same recursion for arms of the closed-form family (twist `+-pi/2` at the base with
-/// `s = sin alpha1`, joints 2..4 parallel with `alpha = d = 0`), with that structure
-/// written in: joint 1's axis is `(0, s, 0)` in frame 1 and the arm starts at rest, the
-/// other axes are `e_z` with origin offsets `(a, 0, 0)` and rotations about z only. About a
-/// third fewer instructions than [`rnea_chain`]; tests hold both to the Lagrangian form.
-#[inline]
-fn rnea_family(
-    s: f64,
-    model: &ArmModel,
-    trig: &JointTrig,
-    qd: &Joints,
-    qdd: &Joints,
-    gravity: &Vector3<f64>,
-) -> Joints {
-    let rz_t = |(st, ct): (f64, f64), v: V3| [ct * v[0] + st * v[1], ct * v[1] - st * v[0], v[2]];
-    let rz = |(st, ct): (f64, f64), v: V3| [ct * v[0] - st * v[1], st * v[0] + ct * v[1], v[2]];
-    let mut force = [[0.0; 3]; 4];
-    let mut moment = [[0.0; 3]; 4];
-    // Link 1 from rest: w = (0, s, 0) q1', the same for w'; the base's upward acceleration
-    // -gravity in frame 1 is Rx(-alpha1) Rz(-theta1) (-gravity) with cos alpha1 = 0.
-    let mut w = [0.0, s * qd[0], 0.0];
-    let mut dw = [0.0, s * qdd[0], 0.0];
-    let up = rz_t(trig[0], [-gravity.x, -gravity.y, -gravity.z]);
-    let p1 = [model.dh[0].a, s * model.dh[0].d, 0.0];
-    let mut a = add(
-        add([up[0], s * up[2], -s * up[1]], cross(dw, p1)),
-        cross(w, cross(w, p1)),
-    );
-    for i in 0..4 {
-        if i > 0 {
-            let wp = rz_t(trig[i], w);
-            w = [wp[0], wp[1], wp[2] + qd[i]];
-            let d = rz_t(trig[i], dw);
-            dw = [d[0] + wp[1] * qd[i], d[1] - wp[0] * qd[i], d[2] + qdd[i]];
-            // dw x (l, 0, 0) + w x (w x (l, 0, 0))
-            let l = model.dh[i].a;
-            let ar = rz_t(trig[i], a);
-            a = [
-                ar[0] - l * (w[1] * w[1] + w[2] * w[2]),
-                ar[1] + l * (dw[2] + w[0] * w[1]),
-                ar[2] + l * (w[0] * w[2] - dw[1]),
-            ];
-        }
-        let link = &model.links[i];
-        let c = [link.com.x, link.com.y, link.com.z];
-        let ac = add(add(a, cross(dw, c)), cross(w, cross(w, c)));
-        force[i] = [ac[0] * link.mass, ac[1] * link.mass, ac[2] * link.mass];
-        let iw = mat_vec(&link.inertia, w);
-        moment[i] = add(mat_vec(&link.inertia, dw), cross(w, iw));
-    }
-    let mut tau = Joints::zeros();
-    let mut f = [0.0; 3];
-    let mut n = [0.0; 3];
-    for i in (0..4).rev() {
-        let (f_child, n_child) = if i < 3 {
-            (rz(trig[i + 1], f), rz(trig[i + 1], n))
-        } else {
-            ([0.0; 3], [0.0; 3])
-        };
-        let r = if i == 0 {
-            p1
-        } else {
-            [model.dh[i].a, 0.0, 0.0]
-        };
-        let c = model.links[i].com;
-        let sc = [r[0] + c.x, r[1] + c.y, r[2] + c.z];
-        let fi = add(f_child, force[i]);
-        let ni = add(
-            add(add(n_child, cross(sc, force[i])), cross(r, f_child)),
-            moment[i],
-        );
-        tau[i] = if i == 0 { s * ni[1] } else { ni[2] };
-        f = fi;
-        n = ni;
-    }
-    tau
 }
 
 /// RNEA for any DH chain.
