@@ -186,7 +186,7 @@ impl Gram {
         block: [0.0; 6],
     };
 
-    fn of_jacobian(j: &Jacobian) -> Gram {
+    pub(crate) fn of_jacobian(j: &Jacobian) -> Gram {
         let gram = |a: usize, b: usize| {
             let lin = j[(0, a)] * j[(0, b)] + j[(1, a)] * j[(1, b)] + j[(2, a)] * j[(2, b)];
             let ang = j[(3, a)] * j[(3, b)] + j[(4, a)] * j[(4, b)] + j[(5, a)] * j[(5, b)];

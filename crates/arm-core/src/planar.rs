@@ -587,3 +587,66 @@ impl StylusLevers {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fk::{forward, joint_trig};
+    use crate::jacobian::jacobian_stylus;
+    use crate::model::Pose;
+    use nalgebra::{Rotation3, Translation3};
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+
+    fn close(what: &str, got: &[f64], want: &[f64], rel: f64) {
+        let scale = want.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() <= rel * scale, "{what}: {got:?} vs {want:?}");
+        }
+    }
+
+    /// The levers' tip, Gram matrix and `J^T F` equal those of the frames and the 6x4
+    /// stylus Jacobian, for random arms of the family with tools off the arm's plane.
+    #[test]
+    fn stylus_levers_equal_the_frames_and_the_jacobian() {
+        let mut r = StdRng::seed_from_u64(41);
+        for n in 0..300 {
+            let mut m = ArmModel::dtu();
+            m.dh[0].alpha = if n % 2 == 0 { FRAC_PI_2 } else { -FRAC_PI_2 };
+            m.dh[0].a = r.random_range(-0.05..0.05);
+            m.dh[0].d = r.random_range(0.0..0.1);
+            for row in &mut m.dh {
+                row.theta_offset = r.random_range(-1.0..1.0);
+                row.a = r.random_range(0.02..0.2);
+            }
+            let t = Vector3::from_fn(|_, _| r.random_range(-0.03..0.03));
+            m.tool = Pose::from_parts(Translation3::from(t), Rotation3::identity());
+            let f = Family::of(&m).unwrap();
+            let q = Joints::from_fn(|_, _| r.random_range(-3.0..3.0));
+            let trig = joint_trig(&m, &q);
+            let lev = StylusLevers::new(&f, &m, &PlaneAngles::from_joint_trig(&trig));
+            let kin = forward(&m, &q);
+            let tip = kin.stylus(&m).translation.vector;
+            close(
+                "tip",
+                lev.tip_in_base(&m, trig[0]).as_slice(),
+                tip.as_slice(),
+                1e-14,
+            );
+            let j = jacobian_stylus(&m, &kin);
+            let want = crate::plan::Gram::of_jacobian(&j);
+            let got = lev.gram_mm();
+            let flat = |g: &crate::plan::Gram| {
+                let mut v = [0.0; 10];
+                v[0] = g.g00;
+                v[1..4].copy_from_slice(&g.off);
+                v[4..].copy_from_slice(&g.block);
+                v
+            };
+            close("Gram", &flat(&got), &flat(&want), 1e-13);
+            let force = Vector3::from_fn(|_, _| r.random_range(-2.0..2.0));
+            let want = j.fixed_view::<3, 4>(0, 0).transpose() * force;
+            let got = lev.transpose_times(&in_plane_frame(&f, &force, trig[0]));
+            close("J^T F", got.as_slice(), want.as_slice(), 1e-13);
+        }
+    }
+}

@@ -448,3 +448,111 @@ fn plan_into_a_reused_plan_equals_a_fresh_plan() {
         panic!("the empty plan's path is a time law");
     }
 }
+
+/// The plan of an arm of the closed-form family (its points computed from the plane
+/// angles) agrees with each point recomputed from the frames, the 6x4 stylus Jacobian and
+/// the any-chain Lagrangian form.
+#[test]
+fn plane_route_points_equal_the_frames_and_the_general_chain() {
+    use arm_core::dynamics::general;
+    use arm_core::model::Pose;
+    use arm_core::plan::condition_mm;
+    use nalgebra::{Matrix3, Rotation3, Translation3};
+    use rand::Rng;
+    let mut r = crate::common::rng(303);
+    for n in 0..12 {
+        let mut m = ArmModel::dtu();
+        // Other masses, centres of mass off every axis, full inertia tensors, a tool
+        // offset in the x4-y4 plane, and (every other arm) gravity with a horizontal part.
+        for link in &mut m.links {
+            link.mass = r.random_range(0.02..0.2);
+            link.com = Vector3::from_fn(|_, _| r.random_range(-0.03..0.03));
+            let a = Matrix3::from_fn(|_, _| r.random_range(-0.01..0.01));
+            link.inertia = a * a.transpose() + Matrix3::identity() * 1e-6;
+        }
+        m.tool = Pose::from_parts(
+            Translation3::new(
+                r.random_range(-0.005..0.01),
+                r.random_range(-0.005..0.005),
+                0.0,
+            ),
+            Rotation3::identity(),
+        );
+        if n % 2 == 1 {
+            m.gravity = Vector3::new(r.random_range(-3.0..3.0), r.random_range(-3.0..3.0), -9.0);
+        }
+        let interpolant = [
+            Interpolant::Quintic,
+            Interpolant::JointSpline,
+            Interpolant::TaskSpline,
+            Interpolant::ExactCircle,
+        ][n % 4];
+        let cfg = with(interpolant, [5, 9, 21][n % 3]);
+        let p: DefaultPlan = plan(&m, &cfg).unwrap();
+        let weight = m.gravity * (cfg.payload / m.gravity.norm());
+        let near = |what: &str, x: &[f64], y: &[f64], rel: f64| {
+            let scale = y.iter().fold(1e-300f64, |s, v| s.max(v.abs()));
+            for (a, b) in x.iter().zip(y) {
+                assert!(
+                    (a - b).abs() <= rel * scale,
+                    "{what} ({interpolant:?}): {x:?} vs {y:?}"
+                );
+            }
+        };
+        let statics = |q: &Joints| {
+            let kin = forward(&m, q);
+            let j = jacobian_stylus(&m, &kin);
+            let payload = j.fixed_view::<3, 4>(0, 0).transpose() * weight;
+            (
+                kin,
+                condition_mm(&j).unwrap(),
+                payload,
+                general::gravity(&m, &kin),
+            )
+        };
+        for s in p.samples() {
+            let (kin, (cond, sigma), payload, g) = statics(&s.state.q);
+            let tip = kin.stylus(&m).translation.vector;
+            near("tip", s.tip.as_slice(), tip.as_slice(), 1e-13);
+            near(
+                "condition",
+                &[s.condition, s.sigma_min],
+                &[cond, sigma],
+                1e-10,
+            );
+            let tau = general::lagrangian(&m, &kin, &s.state.qd).torques(&s.state.qd, &s.state.qdd);
+            near("tau", s.tau.as_slice(), tau.as_slice(), 1e-12);
+            near("gravity", s.tau_gravity.as_slice(), g.as_slice(), 1e-12);
+            near(
+                "payload",
+                s.tau_payload.as_slice(),
+                payload.as_slice(),
+                1e-12,
+            );
+        }
+        for c in p.configurations() {
+            let (_, (cond, sigma), payload, g) = statics(&c.q);
+            near(
+                "config condition",
+                &[c.condition, c.sigma_min],
+                &[cond, sigma],
+                1e-10,
+            );
+            near(
+                "config gravity",
+                c.tau_gravity.as_slice(),
+                g.as_slice(),
+                1e-12,
+            );
+            near(
+                "config payload",
+                c.tau_payload.as_slice(),
+                payload.as_slice(),
+                1e-12,
+            );
+        }
+        if n % 2 == 1 {
+            assert!(p.samples().iter().any(|s| s.tau_gravity[0].abs() > 1e-4));
+        }
+    }
+}
