@@ -17,9 +17,6 @@
 #![no_std]
 #![warn(missing_docs)]
 
-#[cfg(feature = "std")]
-extern crate std;
-
 pub mod circle;
 pub mod dynamics;
 pub mod error;

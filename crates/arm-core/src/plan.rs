@@ -14,7 +14,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::circle::{Circle, circle_configurations};
 use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
 use crate::error::{Error, check_finite};
-use crate::fk::{forward, forward_trig, joint_trig};
+use crate::fk::{JointTrig, forward, forward_trig, joint_trig};
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
 use crate::jacobian::{Jacobian, jacobian_stylus};
 use crate::math::sqrt;
@@ -222,17 +222,11 @@ impl Gram {
     /// Condition number and smallest singular value (see [`condition_mm`]).
     fn condition(&self) -> (f64, f64) {
         let b = &self.block;
-        #[rustfmt::skip]
-        let block = Matrix3::new(
-            b[0], b[1], b[2],
-            b[1], b[3], b[4],
-            b[2], b[4], b[5],
-        );
         let g00 = self.g00;
         let scale = g00.max(b[0]).max(b[3]).max(b[5]);
         let (lo, hi) = if self.off.iter().all(|x| x.abs() <= 1e-13 * scale) {
-            let (l, h) = sym3_extreme_eigenvalues(&block);
-            (l.min(g00), h.max(g00))
+            let (l, h) = sym3_extreme_eigenvalues(b);
+            (if g00 < l { g00 } else { l }, if g00 > h { g00 } else { h })
         } else {
             let mut g = nalgebra::Matrix4::zeros();
             g[(0, 0)] = g00;
@@ -240,37 +234,48 @@ impl Gram {
                 g[(0, k + 1)] = self.off[k];
                 g[(k + 1, 0)] = self.off[k];
             }
-            g.fixed_view_mut::<3, 3>(1, 1).copy_from(&block);
+            g.fixed_view_mut::<3, 3>(1, 1).copy_from(&sym3(b));
             let eig = g.symmetric_eigenvalues();
             (eig.min(), eig.max())
         };
-        let lo = lo.max(0.0);
-        // cond = sqrt(hi / lo): one root instead of two before the division.
-        let condition = if lo > 0.0 {
-            sqrt(hi / lo)
+        if lo > 0.0 {
+            // Both roots at once, then one division (shorter than a root of the ratio).
+            let (sl, sh) = (sqrt(lo), sqrt(hi));
+            (sh / sl, sl)
         } else {
-            f64::INFINITY
-        };
-        (condition, sqrt(lo))
+            (f64::INFINITY, 0.0)
+        }
     }
 }
 
-/// Smallest and largest eigenvalue of a symmetric positive semi-definite 3x3 matrix, from
-/// its characteristic polynomial `p(x) = x^3 - t x^2 + s x - d`: the smallest root by
-/// Newton's method from 0 (p is increasing and concave below it, so the iterates rise
-/// monotonically onto it; two steps after the first when it is well separated, as for a
-/// Jacobian's Gram matrix), the largest from the remaining quadratic. A smallest root that
-/// is nearly repeated (slow convergence) goes to the trigonometric closed form instead.
-fn sym3_extreme_eigenvalues(a: &Matrix3<f64>) -> (f64, f64) {
-    let t = a.trace();
-    let s = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(0, 1)] + a[(0, 0)] * a[(2, 2)]
-        - a[(0, 2)] * a[(0, 2)]
-        + a[(1, 1)] * a[(2, 2)]
-        - a[(1, 2)] * a[(1, 2)];
-    let d = a.determinant();
+/// The symmetric matrix of an upper triangle `(0,0) (0,1) (0,2) (1,1) (1,2) (2,2)`.
+fn sym3(b: &[f64; 6]) -> Matrix3<f64> {
+    #[rustfmt::skip]
+    let m = Matrix3::new(
+        b[0], b[1], b[2],
+        b[1], b[3], b[4],
+        b[2], b[4], b[5],
+    );
+    m
+}
+
+/// Smallest and largest eigenvalue of a symmetric positive semi-definite 3x3 matrix (its
+/// upper triangle, as [`sym3`] takes it), from its characteristic polynomial
+/// `p(x) = x^3 - t x^2 + s x - d`: the smallest root by Newton's method from 0 (p is
+/// increasing and concave below it, so the iterates rise monotonically onto it; two steps
+/// after the first when it is well separated, as for a Jacobian's Gram matrix), the
+/// largest from the remaining quadratic. A smallest root that is nearly repeated (slow
+/// convergence) goes to the trigonometric closed form instead.
+fn sym3_extreme_eigenvalues(b: &[f64; 6]) -> (f64, f64) {
+    let [a00, a01, a02, a11, a12, a22] = *b;
+    let t = a00 + a11 + a22;
+    // The principal 2x2 minors (their sum is s) and the determinant along the first row.
+    let m0 = a11 * a22 - a12 * a12;
+    let s = m0 + (a00 * a22 - a02 * a02) + (a00 * a11 - a01 * a01);
+    let d = a00 * m0 - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02);
     if d <= 0.0 || s <= 0.0 {
         // Singular (or rank <= 1): the smallest eigenvalue is 0.
-        return (0.0, sym3_largest_eigenvalue(a));
+        return (0.0, sym3_largest_eigenvalue(&sym3(b)));
     }
     // The first Newton step from 0 is d / s.
     let mut x = d / s;
@@ -286,14 +291,15 @@ fn sym3_extreme_eigenvalues(a: &Matrix3<f64>) -> (f64, f64) {
         // repeated root converges linearly, halving its steps, and ends in the fallback):
         // the error left is about step^2 / x, below the rounding of x.
         if step <= 1e-8 * x {
-            // The other two: their sum and product, the larger without cancellation.
+            // The other two: their sum u and product v = s - x u (no division), the
+            // larger without cancellation.
             let u = t - x;
-            let v = d / x;
+            let v = s - x * u;
             let hi = 0.5 * (u + sqrt((u * u - 4.0 * v).max(0.0)));
             return (x, hi);
         }
     }
-    let hi = sym3_largest_eigenvalue(a);
+    let hi = sym3_largest_eigenvalue(&sym3(b));
     let sum = t - hi;
     let prod = if hi > 0.0 { d / hi } else { 0.0 };
     let disc = sqrt((sum * sum - 4.0 * prod).max(0.0));
@@ -588,17 +594,18 @@ struct PointTerms {
 
 /// [`PointTerms`] at `q` (rates `qd`, `qdd` for the inverse dynamics): for arms of the
 /// closed-form family straight from the plane angles (see [`crate::planar`]), for other
-/// arms from the frames and the stylus Jacobian. One set of sines and cosines serves all.
+/// arms from the frames and the stylus Jacobian. One set of sines and cosines (`trig`, of
+/// `q`) serves all.
 fn point_terms(
     model: &ArmModel,
     family: Option<&Family>,
     q: &Joints,
+    trig: &JointTrig,
     rates: Option<(&Joints, &Joints)>,
     payload: &Vector3<f64>,
 ) -> Result<PointTerms, Error> {
-    let trig = joint_trig(model, q);
     if let Some(f) = family {
-        let a = PlaneAngles::from_joint_trig(&trig);
+        let a = PlaneAngles::from_joint_trig(trig);
         let gp = planar::in_plane_frame(f, &model.gravity, trig[0]);
         let levers = StylusLevers::new(f, model, &a);
         let tau = match rates {
@@ -613,13 +620,13 @@ fn point_terms(
             tau,
         });
     }
-    let kin = forward_trig(model, q, &trig);
+    let kin = forward_trig(model, q, trig);
     // The stylus tip: frame 4 applied to the tool's origin.
     let tip = (kin.tip() * nalgebra::Point3::from(model.tool.translation.vector)).coords;
     let jac = jacobian_stylus(model, &kin);
     check_finite(jac.as_slice(), "Jacobian")?;
     let tau = match rates {
-        Some((qd, qdd)) => rnea_trig(model, &trig, qd, qdd, &model.gravity),
+        Some((qd, qdd)) => rnea_trig(model, trig, qd, qdd, &model.gravity),
         None => Joints::zeros(),
     };
     Ok(PointTerms {
@@ -696,14 +703,19 @@ pub fn plan_into<const K: usize, const S: usize>(
     let payload = payload_force(model, cfg.payload);
     let mut circle_conditioning = Conditioning::new();
     let mut grams = [Gram::ZERO; CHUNK];
+    let mut trig = [[(0.0, 1.0); 4]; CHUNK];
     for (c, (chunk, qs)) in out.configs[..nc]
         .chunks_mut(CHUNK)
         .zip(qs[..nc].chunks(CHUNK))
         .enumerate()
     {
+        for (t, q) in trig.iter_mut().zip(qs) {
+            *t = joint_trig(model, q);
+        }
         for (k, (slot, q)) in chunk.iter_mut().zip(qs).enumerate() {
             let j = c * CHUNK + k;
-            let pt = point_terms(model, family.as_ref(), q, None, &payload).map_err(|e| e.at(j))?;
+            let pt = point_terms(model, family.as_ref(), q, &trig[k], None, &payload)
+                .map_err(|e| e.at(j))?;
             grams[k] = pt.gram;
             *slot = ConfigPoint {
                 phi: Circle::sample_angle(j, nc),
@@ -833,29 +845,30 @@ pub fn plan_into<const K: usize, const S: usize>(
                 }
             };
             prev_q = state.q;
+            trig[k] = joint_trig(model, &state.q);
+            slot.t = t;
+            slot.state = state;
+        }
+        // The passes over a chunk keep each one's chains of dependent operations short
+        // and independent from point to point, which the processor overlaps.
+        for (k, slot) in chunk.iter_mut().enumerate() {
+            let state = &slot.state;
             let pt = point_terms(
                 model,
                 family.as_ref(),
                 &state.q,
+                &trig[k],
                 Some((&state.qd, &state.qdd)),
                 &payload,
             )
-            .map_err(|e| e.at(i))?;
+            .map_err(|e| e.at(c * CHUNK + k))?;
             grams[k] = pt.gram;
-            *slot = Sample {
-                t,
-                state,
-                tip: pt.tip,
-                deviation: 0.0,
-                condition: 0.0,
-                sigma_min: 0.0,
-                tau: pt.tau,
-                tau_gravity: pt.tau_gravity,
-                tau_payload: pt.tau_payload,
-            };
+            slot.tip = pt.tip;
+            slot.tau = pt.tau;
+            slot.tau_gravity = pt.tau_gravity;
+            slot.tau_payload = pt.tau_payload;
         }
-        // Condition numbers and distances are chains of dependent divisions and roots:
-        // a pass of their own lets the processor overlap consecutive samples.
+        // Condition numbers and distances: chains of dependent divisions and roots.
         for (k, slot) in chunk.iter_mut().enumerate() {
             (slot.condition, slot.sigma_min) = grams[k].condition();
             path_conditioning.add(slot.condition, slot.sigma_min, cfg.singular_threshold);

@@ -449,16 +449,17 @@ struct LinkShare {
 }
 
 impl NewtonEuler {
-    /// `dw x r + w x (w x r)`.
+    /// `dw x r + w x (w x r)`; with `w_x = 0` and `dw_x = w_y w_z` it is
+    /// `(-(wy^2 + wz^2) rx - dwz ry + dwy rz, dwz rx - wz^2 ry,
+    /// -dwy rx + 2 wy wz ry - wy^2 rz)`.
     #[inline(always)]
     fn rigid(&self, r: [f64; 3]) -> [f64; 3] {
-        let (wy, wz, dwy, dwz) = (self.wy, self.wz, self.dwy, self.dwz);
-        let dwx = wy * wz;
-        let u = [wy * r[2] - wz * r[1], wz * r[0], -wy * r[0]];
+        let (wy, wz) = (self.wy, self.wz);
+        let (wy2, wz2) = (wy * wy, wz * wz);
         [
-            dwy * r[2] - dwz * r[1] + wy * u[2] - wz * u[1],
-            dwz * r[0] - dwx * r[2] + wz * u[0],
-            dwx * r[1] - dwy * r[0] - wy * u[0],
+            -(wy2 + wz2) * r[0] - self.dwz * r[1] + self.dwy * r[2],
+            self.dwz * r[0] - wz2 * r[1],
+            2.0 * wy * wz * r[1] - self.dwy * r[0] - wy2 * r[2],
         ]
     }
 
@@ -495,12 +496,11 @@ impl NewtonEuler {
             m * (acc[1] + r[1]),
             m * (acc[2] + r[2]),
         ];
+        // N = I dw + w x (I w) with dw_x = wy wz: its y and z components.
         let i = PlaneInertia::of(&link.inertia, c, sn);
         let (wy, wz) = (self.wy, self.wz);
-        let dwx = wy * wz;
-        let iwx = i.xy * wy + i.xz * wz;
-        let ny = i.xy * dwx + i.yy * self.dwy + i.yz * self.dwz + wz * iwx;
-        let nz = i.xz * dwx + i.yz * self.dwy + i.zz * self.dwz - wy * iwx;
+        let ny = (2.0 * i.xy * wy + i.xz * wz) * wz + i.yy * self.dwy + i.yz * self.dwz;
+        let nz = i.zz * self.dwz + i.yz * self.dwy - i.xy * wy * wy;
         if l < 3 {
             let r = self.rigid([next[0] - self.pivot[0], next[1] - self.pivot[1], 0.0]);
             self.acc = [acc[0] + r[0], acc[1] + r[1], acc[2] + r[2]];
