@@ -228,15 +228,7 @@ impl Gram {
             let (l, h) = sym3_extreme_eigenvalues(b);
             (if g00 < l { g00 } else { l }, if g00 > h { g00 } else { h })
         } else {
-            let mut g = nalgebra::Matrix4::zeros();
-            g[(0, 0)] = g00;
-            for k in 0..3 {
-                g[(0, k + 1)] = self.off[k];
-                g[(k + 1, 0)] = self.off[k];
-            }
-            g.fixed_view_mut::<3, 3>(1, 1).copy_from(&sym3(b));
-            let eig = g.symmetric_eigenvalues();
-            (eig.min(), eig.max())
+            self.coupled_extreme_eigenvalues()
         };
         if lo > 0.0 {
             // Both roots at once, then one division (shorter than a root of the ratio).
@@ -245,6 +237,24 @@ impl Gram {
         } else {
             (f64::INFINITY, 0.0)
         }
+    }
+}
+
+impl Gram {
+    /// The extreme eigenvalues of the whole 4x4 matrix (nalgebra's symmetric
+    /// eigensolver), for a base joint coupled to the others.
+    #[cold]
+    #[inline(never)]
+    fn coupled_extreme_eigenvalues(&self) -> (f64, f64) {
+        let mut g = nalgebra::Matrix4::zeros();
+        g[(0, 0)] = self.g00;
+        for k in 0..3 {
+            g[(0, k + 1)] = self.off[k];
+            g[(k + 1, 0)] = self.off[k];
+        }
+        g.fixed_view_mut::<3, 3>(1, 1).copy_from(&sym3(&self.block));
+        let eig = g.symmetric_eigenvalues();
+        (eig.min(), eig.max())
     }
 }
 
@@ -277,6 +287,20 @@ fn sym3_extreme_eigenvalues(b: &[f64; 6]) -> (f64, f64) {
         // Singular (or rank <= 1): the smallest eigenvalue is 0.
         return (0.0, sym3_largest_eigenvalue(&sym3(b)));
     }
+    if let Some(x) = smallest_root_near(t, s, d) {
+        // The other two: their sum u and product v = s - x u (no division), the larger
+        // without cancellation.
+        let u = t - x;
+        let v = s - x * u;
+        return (x, 0.5 * (u + sqrt((u * u - 4.0 * v).max(0.0))));
+    }
+    sym3_extremes_by_angle(b, t, d)
+}
+
+/// The smallest root of `x^3 - t x^2 + s x - d` by Newton's method from 0 when it
+/// converges quadratically within eight steps, else `None`.
+#[inline(always)]
+fn smallest_root_near(t: f64, s: f64, d: f64) -> Option<f64> {
     // The first Newton step from 0 is d / s.
     let mut x = d / s;
     for _ in 0..8 {
@@ -291,14 +315,17 @@ fn sym3_extreme_eigenvalues(b: &[f64; 6]) -> (f64, f64) {
         // repeated root converges linearly, halving its steps, and ends in the fallback):
         // the error left is about step^2 / x, below the rounding of x.
         if step <= 1e-8 * x {
-            // The other two: their sum u and product v = s - x u (no division), the
-            // larger without cancellation.
-            let u = t - x;
-            let v = s - x * u;
-            let hi = 0.5 * (u + sqrt((u * u - 4.0 * v).max(0.0)));
-            return (x, hi);
+            return Some(x);
         }
     }
+    None
+}
+
+/// [`sym3_extreme_eigenvalues`] for a nearly repeated smallest root: the largest root by
+/// the trigonometric closed form, the other two from their sum and product.
+#[cold]
+#[inline(never)]
+fn sym3_extremes_by_angle(b: &[f64; 6], t: f64, d: f64) -> (f64, f64) {
     let hi = sym3_largest_eigenvalue(&sym3(b));
     let sum = t - hi;
     let prod = if hi > 0.0 { d / hi } else { 0.0 };
@@ -607,16 +634,17 @@ fn point_terms(
     if let Some(f) = family {
         let a = PlaneAngles::from_joint_trig(trig);
         let gp = planar::in_plane_frame(f, &model.gravity, trig[0]);
-        let levers = StylusLevers::new(f, model, &a);
-        let tau = match rates {
-            Some((qd, qdd)) => planar::inverse_dynamics(f, model, &a, &gp, qd, qdd),
-            None => Joints::zeros(),
+        let o = planar::origins(f, model, &a);
+        let levers = StylusLevers::with_origins(f, model, &a, &o);
+        let (tau, tau_gravity) = match rates {
+            Some((qd, qdd)) => planar::inverse_dynamics_and_gravity(f, model, &a, &o, &gp, qd, qdd),
+            None => (Joints::zeros(), planar::gravity_in_plane(f, model, &a, &gp)),
         };
         return Ok(PointTerms {
             tip: levers.tip_in_base(model, trig[0]),
             gram: levers.gram_mm().checked()?,
             tau_payload: levers.transpose_times(&planar::in_plane_frame(f, payload, trig[0])),
-            tau_gravity: planar::gravity_in_plane(f, model, &a, &gp),
+            tau_gravity,
             tau,
         });
     }
@@ -845,9 +873,11 @@ pub fn plan_into<const K: usize, const S: usize>(
                 }
             };
             prev_q = state.q;
-            trig[k] = joint_trig(model, &state.q);
             slot.t = t;
             slot.state = state;
+        }
+        for (t, slot) in trig.iter_mut().zip(chunk.iter()) {
+            *t = joint_trig(model, &slot.state.q);
         }
         // The passes over a chunk keep each one's chains of dependent operations short
         // and independent from point to point, which the processor overlaps.
@@ -918,15 +948,19 @@ fn task_space_state(
 }
 
 fn torque_peaks(samples: &[Sample], stall: f64) -> TorquePeaks {
-    let peak = |f: &dyn Fn(&Sample) -> Joints| {
-        samples.iter().fold(Joints::zeros(), |acc, s| {
-            acc.zip_map(&f(s), |a, b| a.max(b.abs()))
-        })
-    };
-    let gravity = peak(&|s| s.tau_gravity);
-    let payload = peak(&|s| s.tau_payload);
-    let dynamic = peak(&|s| s.tau);
-    let total = peak(&|s| s.tau_total());
+    let mut gravity = Joints::zeros();
+    let mut payload = Joints::zeros();
+    let mut dynamic = Joints::zeros();
+    let mut total = Joints::zeros();
+    for s in samples {
+        for j in 0..4 {
+            let tot = s.tau[j] - s.tau_payload[j];
+            gravity[j] = gravity[j].max(s.tau_gravity[j].abs());
+            payload[j] = payload[j].max(s.tau_payload[j].abs());
+            dynamic[j] = dynamic[j].max(s.tau[j].abs());
+            total[j] = total[j].max(tot.abs());
+        }
+    }
     let (worst, max) = total.argmax();
     TorquePeaks {
         gravity,

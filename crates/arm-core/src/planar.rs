@@ -154,7 +154,7 @@ struct Terms {
 
 /// The origins o1 = 0, o2, o3 and frame 4's, in the plane (`o[k]` is frame k+1's).
 #[inline(always)]
-fn origins(f: &Family, model: &ArmModel, a: &PlaneAngles) -> [[f64; 2]; 4] {
+pub(crate) fn origins(f: &Family, model: &ArmModel, a: &PlaneAngles) -> [[f64; 2]; 4] {
     let mut o = [[0.0; 2]; 4];
     for k in 0..2 {
         o[k + 1] = [o[k][0] + f.a[k] * a.c[k], o[k][1] + f.a[k] * a.s[k]];
@@ -395,8 +395,37 @@ pub(crate) fn inverse_dynamics(
     qd: &Joints,
     qdd: &Joints,
 ) -> Joints {
+    newton_euler::<false>(f, model, a, &origins(f, model, a), gp, qd, qdd).0
+}
+
+/// [`inverse_dynamics`] and the gravity torques g(q) of [`gravity_in_plane`] in one pass
+/// (the links' weights `-m gp` are a part of the forces the recursion computes anyway),
+/// with the origins given.
+#[inline]
+pub(crate) fn inverse_dynamics_and_gravity(
+    f: &Family,
+    model: &ArmModel,
+    a: &PlaneAngles,
+    o: &[[f64; 2]; 4],
+    gp: &Vector3<f64>,
+    qd: &Joints,
+    qdd: &Joints,
+) -> (Joints, Joints) {
+    newton_euler::<true>(f, model, a, o, gp, qd, qdd)
+}
+
+/// The recursion; with `G` also the torques of the weights alone.
+#[inline(always)]
+fn newton_euler<const G: bool>(
+    f: &Family,
+    model: &ArmModel,
+    a: &PlaneAngles,
+    o: &[[f64; 2]; 4],
+    gp: &Vector3<f64>,
+    qd: &Joints,
+    qdd: &Joints,
+) -> (Joints, Joints) {
     let s = f.s;
-    let o = origins(f, model, a);
     let mut ne = NewtonEuler {
         wy: s * qd[0],
         dwy: s * qdd[0],
@@ -405,27 +434,38 @@ pub(crate) fn inverse_dynamics(
         acc: [-gp.x, -gp.y, -gp.z],
         pivot: [-f.a1, -s * model.dh[0].d],
         a1: f.a1,
+        gravity: [gp.x, gp.y, gp.z],
     };
     // Written out link by link (a loop keeps its arrays on the stack).
-    let l1 = ne.link(model, &o, 0, (1.0, 0.0), o[0]);
+    let l1 = ne.link::<G>(model, o, 0, (1.0, 0.0), o[0]);
     ne.turn(qd[1], qdd[1]);
-    let l2 = ne.link(model, &o, 1, (a.c[0], a.s[0]), o[1]);
+    let l2 = ne.link::<G>(model, o, 1, (a.c[0], a.s[0]), o[1]);
     ne.turn(qd[2], qdd[2]);
-    let l3 = ne.link(model, &o, 2, (a.c[1], a.s[1]), o[2]);
+    let l3 = ne.link::<G>(model, o, 2, (a.c[1], a.s[1]), o[2]);
     ne.turn(qd[3], qdd[3]);
-    let l4 = ne.link(model, &o, 3, (a.c[2], a.s[2]), o[3]);
+    let l4 = ne.link::<G>(model, o, 3, (a.c[2], a.s[2]), o[3]);
     // Back from the tip: about the axis through o_j, subtract o_j x (the forces beyond).
     let about = |oj: [f64; 2], (fx, fy, mz): (f64, f64, f64)| mz - (oj[0] * fy - oj[1] * fx);
     let sum = |x: (f64, f64, f64), y: (f64, f64, f64)| (x.0 + y.0, x.1 + y.1, x.2 + y.2);
-    let beyond3 = l4.plane;
-    let beyond2 = sum(beyond3, l3.plane);
-    let beyond1 = sum(beyond2, l2.plane);
-    Joints::new(
-        s * (l1.base + l2.base + l3.base + l4.base),
-        beyond1.2,
-        about(o[1], beyond2),
-        about(o[2], beyond3),
-    )
+    let torques = |l: [&LinkShare; 4], pick: fn(&LinkShare) -> ((f64, f64, f64), f64)| {
+        let beyond3 = pick(l[3]).0;
+        let beyond2 = sum(beyond3, pick(l[2]).0);
+        let beyond1 = sum(beyond2, pick(l[1]).0);
+        Joints::new(
+            s * (pick(l[0]).1 + pick(l[1]).1 + pick(l[2]).1 + pick(l[3]).1),
+            beyond1.2,
+            about(o[1], beyond2),
+            about(o[2], beyond3),
+        )
+    };
+    let links = [&l1, &l2, &l3, &l4];
+    let tau = torques(links, |l| (l.plane, l.base));
+    let g = if G {
+        torques(links, |l| (l.weight_plane, l.weight_base))
+    } else {
+        Joints::zeros()
+    };
+    (tau, g)
 }
 
 /// The outward recursion of [`inverse_dynamics`]: the angular velocity `(0, wy, wz)` and
@@ -439,6 +479,8 @@ struct NewtonEuler {
     acc: [f64; 3],
     pivot: [f64; 2],
     a1: f64,
+    /// Gravity in frame 1.
+    gravity: [f64; 3],
 }
 
 /// One link's share of the torques: `plane` = (force x, force y, moment about the z axis
@@ -446,6 +488,9 @@ struct NewtonEuler {
 struct LinkShare {
     plane: (f64, f64, f64),
     base: f64,
+    /// The same for the link's weight alone (with `G`).
+    weight_plane: (f64, f64, f64),
+    weight_base: f64,
 }
 
 impl NewtonEuler {
@@ -473,7 +518,7 @@ impl NewtonEuler {
     /// Link `l`, turned by `(cos, sin)` of its plane angle, with its far origin at `next`;
     /// moves the pivot there.
     #[inline(always)]
-    fn link(
+    fn link<const G: bool>(
         &mut self,
         model: &ArmModel,
         o: &[[f64; 2]; 4],
@@ -506,9 +551,25 @@ impl NewtonEuler {
             self.acc = [acc[0] + r[0], acc[1] + r[1], acc[2] + r[2]];
             self.pivot = next;
         }
+        let (weight_plane, weight_base) = if G {
+            // The force that holds the weight up: -m g.
+            let w = [
+                -m * self.gravity[0],
+                -m * self.gravity[1],
+                -m * self.gravity[2],
+            ];
+            (
+                (w[0], w[1], px * w[1] - py * w[0]),
+                pz * w[0] - (px + self.a1) * w[2],
+            )
+        } else {
+            ((0.0, 0.0, 0.0), 0.0)
+        };
         LinkShare {
             plane: (force[0], force[1], nz + px * force[1] - py * force[0]),
             base: ny + pz * force[0] - (px + self.a1) * force[2],
+            weight_plane,
+            weight_base,
         }
     }
 }
@@ -531,9 +592,14 @@ pub(crate) struct StylusLevers {
 }
 
 impl StylusLevers {
+    /// The levers, with the origins of frames 1..4 (in the plane) given.
     #[inline]
-    pub(crate) fn new(f: &Family, model: &ArmModel, a: &PlaneAngles) -> StylusLevers {
-        let o = origins(f, model, a);
+    pub(crate) fn with_origins(
+        f: &Family,
+        model: &ArmModel,
+        a: &PlaneAngles,
+        o: &[[f64; 2]; 4],
+    ) -> StylusLevers {
         let t = &model.tool.translation.vector;
         let (c, s) = (a.c[2], a.s[2]);
         let p = [
@@ -623,7 +689,8 @@ mod tests {
             let f = Family::of(&m).unwrap();
             let q = Joints::from_fn(|_, _| r.random_range(-3.0..3.0));
             let trig = joint_trig(&m, &q);
-            let lev = StylusLevers::new(&f, &m, &PlaneAngles::from_joint_trig(&trig));
+            let a = PlaneAngles::from_joint_trig(&trig);
+            let lev = StylusLevers::with_origins(&f, &m, &a, &origins(&f, &m, &a));
             let kin = forward(&m, &q);
             let tip = kin.stylus(&m).translation.vector;
             close(
