@@ -447,7 +447,7 @@ fn newton_euler<const G: bool>(
     // Back from the tip: about the axis through o_j, subtract o_j x (the forces beyond).
     let about = |oj: [f64; 2], (fx, fy, mz): (f64, f64, f64)| mz - (oj[0] * fy - oj[1] * fx);
     let sum = |x: (f64, f64, f64), y: (f64, f64, f64)| (x.0 + y.0, x.1 + y.1, x.2 + y.2);
-    let torques = |l: [&LinkShare; 4], pick: fn(&LinkShare) -> ((f64, f64, f64), f64)| {
+    let torques = |l: [&LinkShare; 4], pick: fn(&LinkShare) -> Share| {
         let beyond3 = pick(l[3]).0;
         let beyond2 = sum(beyond3, pick(l[2]).0);
         let beyond1 = sum(beyond2, pick(l[1]).0);
@@ -482,6 +482,9 @@ struct NewtonEuler {
     /// Gravity in frame 1.
     gravity: [f64; 3],
 }
+
+/// A link's `(force x, force y, moment about z through o1)` and moment about the base axis.
+type Share = ((f64, f64, f64), f64);
 
 /// One link's share of the torques: `plane` = (force x, force y, moment about the z axis
 /// through o1), `base` = its moment about the base axis (before the sign `s`).
