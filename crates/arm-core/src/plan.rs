@@ -223,20 +223,99 @@ impl Gram {
     fn condition(&self) -> (f64, f64) {
         let b = &self.block;
         let g00 = self.g00;
-        let scale = g00.max(b[0]).max(b[3]).max(b[5]);
-        let (lo, hi) = if self.off.iter().all(|x| x.abs() <= 1e-13 * scale) {
+        let (lo, hi) = if self.decoupled() {
             let (l, h) = sym3_extreme_eigenvalues(b);
             (if g00 < l { g00 } else { l }, if g00 > h { g00 } else { h })
         } else {
             self.coupled_extreme_eigenvalues()
         };
-        if lo > 0.0 {
-            // Both roots at once, then one division (shorter than a root of the ratio).
-            let (sl, sh) = (sqrt(lo), sqrt(hi));
-            (sh / sl, sl)
-        } else {
-            (f64::INFINITY, 0.0)
+        condition_of_extremes(lo, hi)
+    }
+
+    /// `true` when the base joint's row of `J^T J` vanishes beside the diagonal (to
+    /// rounding): its column is an eigenvector.
+    #[inline(always)]
+    fn decoupled(&self) -> bool {
+        let b = &self.block;
+        let lim = 1e-13 * self.g00.max(b[0]).max(b[3]).max(b[5]);
+        (self.off[0].abs() <= lim) & (self.off[1].abs() <= lim) & (self.off[2].abs() <= lim)
+    }
+
+    /// [`Gram::condition`] of several matrices side by side: the usual case (a decoupled
+    /// base joint, a well separated smallest root) as straight-line code over the lanes,
+    /// which the compiler packs into vector instructions and the processor overlaps; a
+    /// lane off that path takes [`Gram::condition`]. The arithmetic is the same, so the
+    /// results are the same bit for bit.
+    fn conditions<const N: usize>(g: &[Gram; N]) -> [(f64, f64); N] {
+        let mut fast = [false; N];
+        let mut tsd = [(0.0, 0.0, 0.0); N];
+        for l in 0..N {
+            tsd[l] = sym3_invariants(&g[l].block);
+            let (_, s, d) = tsd[l];
+            fast[l] = g[l].decoupled() & (d > 0.0) & (s > 0.0);
         }
+        let mut x = [0.0; N];
+        for l in 0..N {
+            let (_, s, d) = tsd[l];
+            x[l] = d / s;
+        }
+        // Two Newton steps, as `smallest_root_near` takes before its first test.
+        let mut step = [0.0; N];
+        for _ in 0..2 {
+            for l in 0..N {
+                let (t, s, d) = tsd[l];
+                let (next, st, rising) = newton_step(x[l], t, s, d);
+                fast[l] &= rising;
+                x[l] = next;
+                step[l] = st;
+            }
+        }
+        let mut out = [(0.0, 0.0); N];
+        for l in 0..N {
+            let (t, s, _) = tsd[l];
+            fast[l] &= step[l] <= 1e-8 * x[l];
+            let h = largest_of_the_other_two(t, s, x[l]);
+            let g00 = g[l].g00;
+            let (lo, hi) = (
+                if g00 < x[l] { g00 } else { x[l] },
+                if g00 > h { g00 } else { h },
+            );
+            out[l] = condition_of_extremes(lo, hi);
+        }
+        for l in 0..N {
+            if !fast[l] {
+                out[l] = g[l].condition();
+            }
+        }
+        out
+    }
+}
+
+/// Condition number `sqrt(hi / lo)` and smallest singular value `sqrt(lo)` from the
+/// extreme eigenvalues of `J^T J`.
+#[inline(always)]
+fn condition_of_extremes(lo: f64, hi: f64) -> (f64, f64) {
+    if lo > 0.0 {
+        // Both roots at once, then one division (shorter than a root of the ratio).
+        let (sl, sh) = (sqrt(lo), sqrt(hi));
+        (sh / sl, sl)
+    } else {
+        (f64::INFINITY, 0.0)
+    }
+}
+
+/// The condition numbers of `grams` into `out` (same length), [`Gram::conditions`] four
+/// at a time.
+fn conditions_into(grams: &[Gram], out: &mut [(f64, f64)]) {
+    let mut gs = grams.chunks_exact(4);
+    let mut os = out.chunks_exact_mut(4);
+    for (g, o) in (&mut gs).zip(&mut os) {
+        if let Ok(g) = <&[Gram; 4]>::try_from(g) {
+            o.copy_from_slice(&Gram::conditions(g));
+        }
+    }
+    for (g, o) in gs.remainder().iter().zip(os.into_remainder()) {
+        *o = g.condition();
     }
 }
 
@@ -277,24 +356,46 @@ fn sym3(b: &[f64; 6]) -> Matrix3<f64> {
 /// largest from the remaining quadratic. A smallest root that is nearly repeated (slow
 /// convergence) goes to the trigonometric closed form instead.
 fn sym3_extreme_eigenvalues(b: &[f64; 6]) -> (f64, f64) {
-    let [a00, a01, a02, a11, a12, a22] = *b;
-    let t = a00 + a11 + a22;
-    // The principal 2x2 minors (their sum is s) and the determinant along the first row.
-    let m0 = a11 * a22 - a12 * a12;
-    let s = m0 + (a00 * a22 - a02 * a02) + (a00 * a11 - a01 * a01);
-    let d = a00 * m0 - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02);
+    let (t, s, d) = sym3_invariants(b);
     if d <= 0.0 || s <= 0.0 {
         // Singular (or rank <= 1): the smallest eigenvalue is 0.
         return (0.0, sym3_largest_eigenvalue(&sym3(b)));
     }
     if let Some(x) = smallest_root_near(t, s, d) {
-        // The other two: their sum u and product v = s - x u (no division), the larger
-        // without cancellation.
-        let u = t - x;
-        let v = s - x * u;
-        return (x, 0.5 * (u + sqrt((u * u - 4.0 * v).max(0.0))));
+        return (x, largest_of_the_other_two(t, s, x));
     }
     sym3_extremes_by_angle(b, t, d)
+}
+
+/// The trace t, the sum of the principal 2x2 minors s and the determinant d of a symmetric
+/// 3x3 matrix (upper triangle).
+#[inline(always)]
+fn sym3_invariants(b: &[f64; 6]) -> (f64, f64, f64) {
+    let [a00, a01, a02, a11, a12, a22] = *b;
+    let t = a00 + a11 + a22;
+    let m0 = a11 * a22 - a12 * a12;
+    let s = m0 + (a00 * a22 - a02 * a02) + (a00 * a11 - a01 * a01);
+    let d = a00 * m0 - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02);
+    (t, s, d)
+}
+
+/// With the smallest root x known, the other two have the sum `u = t - x` and the product
+/// `v = s - x u` (no division); the larger, without cancellation.
+#[inline(always)]
+fn largest_of_the_other_two(t: f64, s: f64, x: f64) -> f64 {
+    let u = t - x;
+    let v = s - x * u;
+    0.5 * (u + sqrt((u * u - 4.0 * v).max(0.0)))
+}
+
+/// One Newton step on `x^3 - t x^2 + s x - d`: the new x, the step, and whether the
+/// derivative was positive (the step is meaningful).
+#[inline(always)]
+fn newton_step(x: f64, t: f64, s: f64, d: f64) -> (f64, f64, bool) {
+    let p = ((x - t) * x + s) * x - d;
+    let dp = (3.0 * x - 2.0 * t) * x + s;
+    let step = -p / dp;
+    (x + step, step, dp > 0.0)
 }
 
 /// The smallest root of `x^3 - t x^2 + s x - d` by Newton's method from 0 when it
@@ -303,18 +404,16 @@ fn sym3_extreme_eigenvalues(b: &[f64; 6]) -> (f64, f64) {
 fn smallest_root_near(t: f64, s: f64, d: f64) -> Option<f64> {
     // The first Newton step from 0 is d / s.
     let mut x = d / s;
-    for _ in 0..8 {
-        let p = ((x - t) * x + s) * x - d;
-        let dp = (3.0 * x - 2.0 * t) * x + s;
-        if dp <= 0.0 {
+    for i in 0..8 {
+        let (next, step, rising) = newton_step(x, t, s, d);
+        if !rising {
             break;
         }
-        let step = -p / dp;
-        x += step;
-        // Within eight steps a step this small means quadratic convergence (a nearly
+        x = next;
+        // After the second step, one this small means quadratic convergence (a nearly
         // repeated root converges linearly, halving its steps, and ends in the fallback):
         // the error left is about step^2 / x, below the rounding of x.
-        if step <= 1e-8 * x {
+        if i >= 1 && step <= 1e-8 * x {
             return Some(x);
         }
     }
@@ -731,6 +830,7 @@ pub fn plan_into<const K: usize, const S: usize>(
     let payload = payload_force(model, cfg.payload);
     let mut circle_conditioning = Conditioning::new();
     let mut grams = [Gram::ZERO; CHUNK];
+    let mut conds = [(0.0, 0.0); CHUNK];
     let mut trig = [[(0.0, 1.0); 4]; CHUNK];
     for (c, (chunk, qs)) in out.configs[..nc]
         .chunks_mut(CHUNK)
@@ -754,9 +854,10 @@ pub fn plan_into<const K: usize, const S: usize>(
                 tau_gravity: pt.tau_gravity,
             };
         }
-        for (slot, gram) in chunk.iter_mut().zip(&grams) {
-            (slot.condition, slot.sigma_min) = gram.condition();
-            circle_conditioning.add(slot.condition, slot.sigma_min, cfg.singular_threshold);
+        conditions_into(&grams[..chunk.len()], &mut conds[..chunk.len()]);
+        for (slot, &(condition, sigma_min)) in chunk.iter_mut().zip(&conds) {
+            (slot.condition, slot.sigma_min) = (condition, sigma_min);
+            circle_conditioning.add(condition, sigma_min, cfg.singular_threshold);
         }
     }
 
@@ -833,7 +934,6 @@ pub fn plan_into<const K: usize, const S: usize>(
     let mut deviation = Deviation::default();
     let mut sum_sq = 0.0;
     let mut prev_q = knots[0].q;
-    let mut grams = [Gram::ZERO; CHUNK];
     for (c, chunk) in out.samples[..ns].chunks_mut(CHUNK).enumerate() {
         for (k, slot) in chunk.iter_mut().enumerate() {
             let i = c * CHUNK + k;
@@ -899,8 +999,9 @@ pub fn plan_into<const K: usize, const S: usize>(
             slot.tau_payload = pt.tau_payload;
         }
         // Condition numbers and distances: chains of dependent divisions and roots.
+        conditions_into(&grams[..chunk.len()], &mut conds[..chunk.len()]);
         for (k, slot) in chunk.iter_mut().enumerate() {
-            (slot.condition, slot.sigma_min) = grams[k].condition();
+            (slot.condition, slot.sigma_min) = conds[k];
             path_conditioning.add(slot.condition, slot.sigma_min, cfg.singular_threshold);
             let dev = circle_distance(circle, &slot.tip);
             slot.deviation = dev;
@@ -974,5 +1075,56 @@ fn torque_peaks(samples: &[Sample], stall: f64) -> TorquePeaks {
             f64::INFINITY
         },
         stall_margin: stall - max,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::jacobian::Jacobian;
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+
+    /// The lanes give the scalar path's results bit for bit, whichever path each lane
+    /// takes (decoupled and well separated, coupled, singular, repeated roots).
+    #[test]
+    fn conditions_in_lanes_equal_one_at_a_time() {
+        let m = ArmModel::dtu();
+        let mut r = StdRng::seed_from_u64(77);
+        let mut grams = [Gram::ZERO; 11];
+        for round in 0..200 {
+            for (k, g) in grams.iter_mut().enumerate() {
+                let j = match (round + k) % 4 {
+                    0 | 1 => {
+                        let q = Joints::from_fn(|i, _| {
+                            r.random_range(m.limits[i].min..m.limits[i].max)
+                        });
+                        jacobian_stylus(&m, &forward(&m, &q))
+                    }
+                    2 => Jacobian::from_fn(|_, _| r.random_range(-0.2..0.2)),
+                    _ => {
+                        // A decoupled base column and an angular block with a repeated
+                        // (or zero) singular value.
+                        let mut j = Jacobian::zeros();
+                        j[(0, 0)] = 1e-3;
+                        let sv = [1.0, 1.0, [0.0, 2.0, 1.0][k % 3]];
+                        for c in 0..3 {
+                            j[(3 + c, 1 + c)] = sv[c];
+                        }
+                        j
+                    }
+                };
+                *g = Gram::of_jacobian(&j);
+            }
+            let n = round % 12;
+            let mut out = [(0.0, 0.0); 11];
+            conditions_into(&grams[..n], &mut out[..n]);
+            for (g, got) in grams[..n].iter().zip(&out) {
+                let want = g.condition();
+                assert!(
+                    got.0.to_bits() == want.0.to_bits() && got.1.to_bits() == want.1.to_bits(),
+                    "{got:?} vs {want:?}"
+                );
+            }
+        }
     }
 }
