@@ -768,23 +768,22 @@ fn point_terms(
 /// Compute the whole plan. Fails with [`Error::Capacity`] when the configuration, knot or
 /// sample count exceeds `K` or `S`, and with an [`Error::AtPoint`] naming the first point
 /// (configuration, knot or sample) that cannot be reached or inverted.
+#[inline(always)]
 pub fn plan<const K: usize, const S: usize>(
     model: &ArmModel,
     cfg: &PlanConfig,
 ) -> Result<CirclePlan<K, S>, Error> {
-    // Built where it is returned: the plan is tens of kilobytes, not worth copying.
-    let mut res = Ok(CirclePlan::empty(cfg));
-    if let Ok(out) = &mut res
-        && let Err(e) = plan_into(model, cfg, out)
-    {
-        res = Err(e);
-    }
-    res
+    // Inlined, the plan is built where the caller keeps it (tens of kilobytes, not worth
+    // copying).
+    let mut out = CirclePlan::empty(cfg);
+    plan_into(model, cfg, &mut out)?;
+    Ok(out)
 }
 
 impl<const K: usize, const S: usize> CirclePlan<K, S> {
     /// A plan with no configurations, knots or samples, to fill with [`plan_into`].
     #[must_use]
+    #[inline(always)]
     pub fn empty(cfg: &PlanConfig) -> Self {
         CirclePlan {
             config: *cfg,
