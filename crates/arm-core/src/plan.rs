@@ -19,11 +19,12 @@ use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
 use crate::jacobian::{Jacobian, jacobian_stylus};
 use crate::math::sqrt;
 use crate::model::{ArmModel, Joints};
-use crate::planar::{self, Family, PlaneAngles, StylusLevers};
+use crate::planar::{self, Family, Motion, PlaneAngles, StylusLevers};
 use crate::rnea::rnea_trig;
 use crate::trajectory::{
     CubicSpline, JointState, QuinticTrajectory, SplineEnds, State, TaskSolver, TipKnot, joint_knots,
 };
+use wide::f64x4;
 
 /// How the joint trajectory passes between the knots.
 ///
@@ -705,46 +706,32 @@ fn payload_force(model: &ArmModel, payload: f64) -> Vector3<f64> {
     }
 }
 
-/// What a configuration or sample needs of its kinematics and dynamics.
-struct PointTerms {
+/// What a configuration or sample needs of its kinematics.
+struct PointStatics {
     /// The stylus tip, base frame.
     tip: Vector3<f64>,
     gram: Gram,
     /// `J^T F` of the payload.
     tau_payload: Joints,
-    /// g(q).
-    tau_gravity: Joints,
-    /// `D q'' + C q' + g` when rates were given, else zero.
-    tau: Joints,
 }
 
-/// [`PointTerms`] at `q` (rates `qd`, `qdd` for the inverse dynamics): for arms of the
-/// closed-form family straight from the plane angles (see [`crate::planar`]), for other
-/// arms from the frames and the stylus Jacobian. One set of sines and cosines (`trig`, of
-/// `q`) serves all.
-fn point_terms(
+/// [`PointStatics`] at `q`: for arms of the closed-form family straight from the plane
+/// angles (see [`crate::planar`]), for other arms from the frames and the stylus
+/// Jacobian. `trig` holds the sines and cosines of `q`, shared with the dynamics.
+fn point_statics(
     model: &ArmModel,
     family: Option<&Family>,
     q: &Joints,
     trig: &JointTrig,
-    rates: Option<(&Joints, &Joints)>,
     payload: &Vector3<f64>,
-) -> Result<PointTerms, Error> {
+) -> Result<PointStatics, Error> {
     if let Some(f) = family {
         let a = PlaneAngles::from_joint_trig(trig);
-        let gp = planar::in_plane_frame(f, &model.gravity, trig[0]);
-        let o = planar::origins(f, model, &a);
-        let levers = StylusLevers::with_origins(f, model, &a, &o);
-        let (tau, tau_gravity) = match rates {
-            Some((qd, qdd)) => planar::inverse_dynamics_and_gravity(f, model, &a, &o, &gp, qd, qdd),
-            None => (Joints::zeros(), planar::gravity_in_plane(f, model, &a, &gp)),
-        };
-        return Ok(PointTerms {
+        let levers = StylusLevers::with_origins(f, model, &a, &planar::origins(f, model, &a));
+        return Ok(PointStatics {
             tip: levers.tip_in_base(model, trig[0]),
             gram: levers.gram_mm().checked()?,
             tau_payload: levers.transpose_times(&planar::in_plane_frame(f, payload, trig[0])),
-            tau_gravity,
-            tau,
         });
     }
     let kin = forward_trig(model, q, trig);
@@ -752,17 +739,99 @@ fn point_terms(
     let tip = (kin.tip() * nalgebra::Point3::from(model.tool.translation.vector)).coords;
     let jac = jacobian_stylus(model, &kin);
     check_finite(jac.as_slice(), "Jacobian")?;
-    let tau = match rates {
-        Some((qd, qdd)) => rnea_trig(model, trig, qd, qdd, &model.gravity),
-        None => Joints::zeros(),
-    };
-    Ok(PointTerms {
+    Ok(PointStatics {
         tip,
         gram: Gram::of_jacobian(&jac),
         tau_payload: jac.fixed_view::<3, 4>(0, 0).transpose() * payload,
-        tau_gravity: gravity(model, &kin),
-        tau,
     })
+}
+
+/// g(q) at a configuration.
+fn point_gravity(
+    model: &ArmModel,
+    family: Option<&Family>,
+    q: &Joints,
+    trig: &JointTrig,
+) -> Joints {
+    match family {
+        Some(f) => {
+            let gp = planar::in_plane_frame(f, &model.gravity, trig[0]);
+            planar::gravity_in_plane(f, model, &PlaneAngles::from_joint_trig(trig), &gp)
+        }
+        None => gravity(model, &forward_trig(model, q, trig)),
+    }
+}
+
+/// The samples' inverse dynamics `tau` and gravity torques (their states and `trig`, the
+/// sines and cosines of their angles, given). Arms of the family run the frame-1
+/// recursion four samples at a time in SIMD lanes (the same operations as one at a time,
+/// so the same results); other arms the any-chain RNEA and gravity one by one.
+fn samples_dynamics(
+    model: &ArmModel,
+    family: Option<&Family>,
+    trig: &[JointTrig],
+    samples: &mut [Sample],
+) {
+    let Some(f) = family else {
+        for (s, t) in samples.iter_mut().zip(trig) {
+            let st = &s.state;
+            s.tau = rnea_trig(model, t, &st.qd, &st.qdd, &model.gravity);
+            s.tau_gravity = point_gravity(model, None, &st.q, t);
+        }
+        return;
+    };
+    let mut groups = samples.chunks_exact_mut(4);
+    let mut trigs = trig.chunks_exact(4);
+    for (ss, ts) in (&mut groups).zip(&mut trigs) {
+        let mut c = [[0.0; 4]; 3];
+        let mut sn = [[0.0; 4]; 3];
+        let mut qd = [[0.0; 4]; 4];
+        let mut qdd = [[0.0; 4]; 4];
+        let mut gp = [[0.0; 4]; 3];
+        for (lane, (s, t)) in ss.iter().zip(ts).enumerate() {
+            let a = PlaneAngles::from_joint_trig(t);
+            let g = planar::in_plane_frame(f, &model.gravity, t[0]);
+            for k in 0..3 {
+                c[k][lane] = a.c[k];
+                sn[k][lane] = a.s[k];
+                gp[k][lane] = g[k];
+            }
+            for j in 0..4 {
+                qd[j][lane] = s.state.qd[j];
+                qdd[j][lane] = s.state.qdd[j];
+            }
+        }
+        let m = Motion {
+            qd: qd.map(f64x4::new),
+            qdd: qdd.map(f64x4::new),
+            gravity: gp.map(f64x4::new),
+        };
+        let (tau, g) = planar::newton_euler::<true, f64x4>(
+            f,
+            model,
+            &c.map(f64x4::new),
+            &sn.map(f64x4::new),
+            &m,
+        );
+        let (tau, g) = (tau.map(|x| x.to_array()), g.map(|x| x.to_array()));
+        for (lane, s) in ss.iter_mut().enumerate() {
+            s.tau = Joints::from_fn(|j, _| tau[j][lane]);
+            s.tau_gravity = Joints::from_fn(|j, _| g[j][lane]);
+        }
+    }
+    for (s, t) in groups.into_remainder().iter_mut().zip(trigs.remainder()) {
+        let a = PlaneAngles::from_joint_trig(t);
+        let g = planar::in_plane_frame(f, &model.gravity, t[0]);
+        let st = &s.state;
+        let m = Motion {
+            qd: [st.qd[0], st.qd[1], st.qd[2], st.qd[3]],
+            qdd: [st.qdd[0], st.qdd[1], st.qdd[2], st.qdd[3]],
+            gravity: [g.x, g.y, g.z],
+        };
+        let (tau, g) = planar::newton_euler::<true, f64>(f, model, &a.c, &a.s, &m);
+        s.tau = Joints::from(tau);
+        s.tau_gravity = Joints::from(g);
+    }
 }
 
 /// Compute the whole plan. Fails with [`Error::Capacity`] when the configuration, knot or
@@ -841,7 +910,7 @@ pub fn plan_into<const K: usize, const S: usize>(
         }
         for (k, (slot, q)) in chunk.iter_mut().zip(qs).enumerate() {
             let j = c * CHUNK + k;
-            let pt = point_terms(model, family.as_ref(), q, &trig[k], None, &payload)
+            let pt = point_statics(model, family.as_ref(), q, &trig[k], &payload)
                 .map_err(|e| e.at(j))?;
             grams[k] = pt.gram;
             *slot = ConfigPoint {
@@ -850,7 +919,7 @@ pub fn plan_into<const K: usize, const S: usize>(
                 condition: 0.0,
                 sigma_min: 0.0,
                 tau_payload: pt.tau_payload,
-                tau_gravity: pt.tau_gravity,
+                tau_gravity: point_gravity(model, family.as_ref(), q, &trig[k]),
             };
         }
         conditions_into(&grams[..chunk.len()], &mut conds[..chunk.len()]);
@@ -981,23 +1050,13 @@ pub fn plan_into<const K: usize, const S: usize>(
         // The passes over a chunk keep each one's chains of dependent operations short
         // and independent from point to point, which the processor overlaps.
         for (k, slot) in chunk.iter_mut().enumerate() {
-            let state = &slot.state;
-            let pt = point_terms(
-                model,
-                family.as_ref(),
-                &state.q,
-                &trig[k],
-                Some((&state.qd, &state.qdd)),
-                &payload,
-            )
-            .map_err(|e| e.at(c * CHUNK + k))?;
+            let pt = point_statics(model, family.as_ref(), &slot.state.q, &trig[k], &payload)
+                .map_err(|e| e.at(c * CHUNK + k))?;
             grams[k] = pt.gram;
             slot.tip = pt.tip;
-            slot.tau = pt.tau;
-            slot.tau_gravity = pt.tau_gravity;
             slot.tau_payload = pt.tau_payload;
         }
-        // Condition numbers and distances: chains of dependent divisions and roots.
+        samples_dynamics(model, family.as_ref(), &trig[..chunk.len()], chunk);
         conditions_into(&grams[..chunk.len()], &mut conds[..chunk.len()]);
         for (k, slot) in chunk.iter_mut().enumerate() {
             (slot.condition, slot.sigma_min) = conds[k];

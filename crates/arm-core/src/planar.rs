@@ -19,6 +19,8 @@
 
 use core::f64::consts::FRAC_PI_2;
 
+use core::ops::{Add, Mul, Neg, Sub};
+
 use nalgebra::{Matrix4, Vector3};
 
 use crate::fk::Kinematics;
@@ -61,8 +63,8 @@ impl Family {
 /// about z1, relative to frame 1).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct PlaneAngles {
-    c: [f64; 3],
-    s: [f64; 3],
+    pub(crate) c: [f64; 3],
+    pub(crate) s: [f64; 3],
 }
 
 impl PlaneAngles {
@@ -113,28 +115,28 @@ impl PlaneAngles {
 /// The components of a link's inertia tensor about its CoM, in frame 1 axes, that the
 /// terms use.
 #[derive(Clone, Copy, Default)]
-struct PlaneInertia {
-    xy: f64,
-    xz: f64,
-    yy: f64,
-    yz: f64,
-    zz: f64,
+struct PlaneInertia<T = f64> {
+    xy: T,
+    xz: T,
+    yy: T,
+    yz: T,
+    zz: T,
 }
 
-impl PlaneInertia {
+impl<T: Lanes> PlaneInertia<T> {
     /// The components of `Rz(phi) I Rz(phi)^T` for `cos phi = c`, `sin phi = s` (the
     /// tensor's off-diagonal pairs averaged).
     #[inline(always)]
-    fn of(i: &nalgebra::Matrix3<f64>, c: f64, s: f64) -> PlaneInertia {
+    fn of(i: &nalgebra::Matrix3<f64>, c: T, s: T) -> PlaneInertia<T> {
         let (ixx, iyy, ixy) = (i[(0, 0)], i[(1, 1)], 0.5 * (i[(0, 1)] + i[(1, 0)]));
         let (ixz, iyz) = (0.5 * (i[(0, 2)] + i[(2, 0)]), 0.5 * (i[(1, 2)] + i[(2, 1)]));
         let (cc, ss, cs) = (c * c, s * s, c * s);
         PlaneInertia {
             xy: cs * (ixx - iyy) + (cc - ss) * ixy,
             xz: c * ixz - s * iyz,
-            yy: ss * ixx + 2.0 * cs * ixy + cc * iyy,
+            yy: ss * ixx + cs * 2.0 * ixy + cc * iyy,
             yz: s * ixz + c * iyz,
-            zz: i[(2, 2)],
+            zz: T::splat(i[(2, 2)]),
         }
     }
 }
@@ -395,127 +397,173 @@ pub(crate) fn inverse_dynamics(
     qd: &Joints,
     qdd: &Joints,
 ) -> Joints {
-    newton_euler::<false>(f, model, a, &origins(f, model, a), gp, qd, qdd).0
-}
-
-/// [`inverse_dynamics`] and the gravity torques g(q) of [`gravity_in_plane`] in one pass
-/// (the links' weights `-m gp` are a part of the forces the recursion computes anyway),
-/// with the origins given.
-#[inline]
-pub(crate) fn inverse_dynamics_and_gravity(
-    f: &Family,
-    model: &ArmModel,
-    a: &PlaneAngles,
-    o: &[[f64; 2]; 4],
-    gp: &Vector3<f64>,
-    qd: &Joints,
-    qdd: &Joints,
-) -> (Joints, Joints) {
-    newton_euler::<true>(f, model, a, o, gp, qd, qdd)
-}
-
-/// The recursion; with `G` also the torques of the weights alone.
-#[inline(always)]
-fn newton_euler<const G: bool>(
-    f: &Family,
-    model: &ArmModel,
-    a: &PlaneAngles,
-    o: &[[f64; 2]; 4],
-    gp: &Vector3<f64>,
-    qd: &Joints,
-    qdd: &Joints,
-) -> (Joints, Joints) {
-    let s = f.s;
-    let mut ne = NewtonEuler {
-        wy: s * qd[0],
-        dwy: s * qdd[0],
-        wz: 0.0,
-        dwz: 0.0,
-        acc: [-gp.x, -gp.y, -gp.z],
-        pivot: [-f.a1, -s * model.dh[0].d],
-        a1: f.a1,
+    let state = Motion {
+        qd: [qd[0], qd[1], qd[2], qd[3]],
+        qdd: [qdd[0], qdd[1], qdd[2], qdd[3]],
         gravity: [gp.x, gp.y, gp.z],
     };
+    let (tau, _) = newton_euler::<false, f64>(f, model, &a.c, &a.s, &state);
+    Joints::from(tau)
+}
+
+/// The joint rates and accelerations and gravity in frame 1 of one point (or, in SIMD
+/// lanes, of several).
+#[derive(Clone, Copy)]
+pub(crate) struct Motion<T> {
+    pub(crate) qd: [T; 4],
+    pub(crate) qdd: [T; 4],
+    pub(crate) gravity: [T; 3],
+}
+
+/// A number or several side by side (`wide`'s SIMD vectors): the frame-1 recursion is
+/// written once for both, so the lanes give the scalar results bit for bit (the same
+/// operations in the same order).
+pub(crate) trait Lanes:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+{
+    fn splat(x: f64) -> Self;
+}
+
+impl Lanes for f64 {
+    #[inline(always)]
+    fn splat(x: f64) -> f64 {
+        x
+    }
+}
+
+impl Lanes for wide::f64x4 {
+    #[inline(always)]
+    fn splat(x: f64) -> wide::f64x4 {
+        wide::f64x4::splat(x)
+    }
+}
+
+/// Inverse dynamics and the gravity torques g(q) of [`gravity_in_plane`] in one pass (the
+/// links' weights `-m gp` are a part of the forces the recursion computes anyway), for
+/// the plane angles' cosines `c` and sines `s`; lanes side by side when `T` is a SIMD
+/// vector. Returns `(tau, g)`, `g` zero unless `G`.
+#[inline(always)]
+pub(crate) fn newton_euler<const G: bool, T: Lanes>(
+    f: &Family,
+    model: &ArmModel,
+    c: &[T; 3],
+    sn: &[T; 3],
+    m: &Motion<T>,
+) -> ([T; 4], [T; 4]) {
+    let s = f.s;
+    let zero = T::splat(0.0);
+    let o = origins_of(f, model, c, sn);
+    let (wy, dwy) = (m.qd[0] * s, m.qdd[0] * s);
+    let mut ne = NewtonEuler {
+        wy,
+        dwy,
+        wz: zero,
+        dwz: zero,
+        acc: [-m.gravity[0], -m.gravity[1], -m.gravity[2]],
+        pivot: [T::splat(-f.a1), T::splat(-s * model.dh[0].d)],
+        a1: f.a1,
+        gravity: m.gravity,
+    };
     // Written out link by link (a loop keeps its arrays on the stack).
-    let l1 = ne.link::<G>(model, o, 0, (1.0, 0.0), o[0]);
-    ne.turn(qd[1], qdd[1]);
-    let l2 = ne.link::<G>(model, o, 1, (a.c[0], a.s[0]), o[1]);
-    ne.turn(qd[2], qdd[2]);
-    let l3 = ne.link::<G>(model, o, 2, (a.c[1], a.s[1]), o[2]);
-    ne.turn(qd[3], qdd[3]);
-    let l4 = ne.link::<G>(model, o, 3, (a.c[2], a.s[2]), o[3]);
+    let l1 = ne.link::<G>(model, &o, 0, (T::splat(1.0), zero), o[0]);
+    ne.turn(m.qd[1], m.qdd[1]);
+    let l2 = ne.link::<G>(model, &o, 1, (c[0], sn[0]), o[1]);
+    ne.turn(m.qd[2], m.qdd[2]);
+    let l3 = ne.link::<G>(model, &o, 2, (c[1], sn[1]), o[2]);
+    ne.turn(m.qd[3], m.qdd[3]);
+    let l4 = ne.link::<G>(model, &o, 3, (c[2], sn[2]), o[3]);
     // Back from the tip: about the axis through o_j, subtract o_j x (the forces beyond).
-    let about = |oj: [f64; 2], (fx, fy, mz): (f64, f64, f64)| mz - (oj[0] * fy - oj[1] * fx);
-    let sum = |x: (f64, f64, f64), y: (f64, f64, f64)| (x.0 + y.0, x.1 + y.1, x.2 + y.2);
-    let torques = |l: [&LinkShare; 4], pick: fn(&LinkShare) -> Share| {
+    let about = |oj: [T; 2], (fx, fy, mz): (T, T, T)| mz - (oj[0] * fy - oj[1] * fx);
+    let sum = |x: (T, T, T), y: (T, T, T)| (x.0 + y.0, x.1 + y.1, x.2 + y.2);
+    let torques = |l: [&LinkShare<T>; 4], pick: fn(&LinkShare<T>) -> Share<T>| {
         let beyond3 = pick(l[3]).0;
         let beyond2 = sum(beyond3, pick(l[2]).0);
         let beyond1 = sum(beyond2, pick(l[1]).0);
-        Joints::new(
-            s * (pick(l[0]).1 + pick(l[1]).1 + pick(l[2]).1 + pick(l[3]).1),
+        [
+            (pick(l[0]).1 + pick(l[1]).1 + pick(l[2]).1 + pick(l[3]).1) * s,
             beyond1.2,
             about(o[1], beyond2),
             about(o[2], beyond3),
-        )
+        ]
     };
     let links = [&l1, &l2, &l3, &l4];
     let tau = torques(links, |l| (l.plane, l.base));
     let g = if G {
         torques(links, |l| (l.weight_plane, l.weight_base))
     } else {
-        Joints::zeros()
+        [zero; 4]
     };
     (tau, g)
 }
 
-/// The outward recursion of [`inverse_dynamics`]: the angular velocity `(0, wy, wz)` and
+/// [`origins`] for the cosines and sines of the plane angles in lanes.
+#[inline(always)]
+fn origins_of<T: Lanes>(f: &Family, model: &ArmModel, c: &[T; 3], s: &[T; 3]) -> [[T; 2]; 4] {
+    let zero = T::splat(0.0);
+    let mut o = [[zero; 2]; 4];
+    for k in 0..2 {
+        o[k + 1] = [o[k][0] + c[k] * f.a[k], o[k][1] + s[k] * f.a[k]];
+    }
+    let last = model.dh[3].a;
+    o[3] = [o[2][0] + c[2] * last, o[2][1] + s[2] * last];
+    o
+}
+
+/// The outward recursion of [`newton_euler`]: the angular velocity `(0, wy, wz)` and
 /// acceleration `(wy wz, dwy, dwz)` of the current link, and the acceleration of its
 /// pivot (the point of its joint's axis in the plane).
-struct NewtonEuler {
-    wy: f64,
-    dwy: f64,
-    wz: f64,
-    dwz: f64,
-    acc: [f64; 3],
-    pivot: [f64; 2],
+struct NewtonEuler<T> {
+    wy: T,
+    dwy: T,
+    wz: T,
+    dwz: T,
+    acc: [T; 3],
+    pivot: [T; 2],
     a1: f64,
     /// Gravity in frame 1.
-    gravity: [f64; 3],
+    gravity: [T; 3],
 }
 
 /// A link's `(force x, force y, moment about z through o1)` and moment about the base axis.
-type Share = ((f64, f64, f64), f64);
+type Share<T> = ((T, T, T), T);
 
 /// One link's share of the torques: `plane` = (force x, force y, moment about the z axis
 /// through o1), `base` = its moment about the base axis (before the sign `s`).
-struct LinkShare {
-    plane: (f64, f64, f64),
-    base: f64,
+struct LinkShare<T> {
+    plane: (T, T, T),
+    base: T,
     /// The same for the link's weight alone (with `G`).
-    weight_plane: (f64, f64, f64),
-    weight_base: f64,
+    weight_plane: (T, T, T),
+    weight_base: T,
 }
 
-impl NewtonEuler {
+impl<T: Lanes> NewtonEuler<T> {
     /// `dw x r + w x (w x r)`; with `w_x = 0` and `dw_x = w_y w_z` it is
     /// `(-(wy^2 + wz^2) rx - dwz ry + dwy rz, dwz rx - wz^2 ry,
     /// -dwy rx + 2 wy wz ry - wy^2 rz)`.
     #[inline(always)]
-    fn rigid(&self, r: [f64; 3]) -> [f64; 3] {
+    fn rigid(&self, r: [T; 3]) -> [T; 3] {
         let (wy, wz) = (self.wy, self.wz);
         let (wy2, wz2) = (wy * wy, wz * wz);
         [
             -(wy2 + wz2) * r[0] - self.dwz * r[1] + self.dwy * r[2],
             self.dwz * r[0] - wz2 * r[1],
-            2.0 * wy * wz * r[1] - self.dwy * r[0] - wy2 * r[2],
+            wy * wz * r[1] * 2.0 - self.dwy * r[0] - wy2 * r[2],
         ]
     }
 
     /// The next joint (parallel, about e_z) turns at `qd` with `qdd`.
     #[inline(always)]
-    fn turn(&mut self, qd: f64, qdd: f64) {
-        self.wz += qd;
-        self.dwz += qdd;
+    fn turn(&mut self, qd: T, qdd: T) {
+        self.wz = self.wz + qd;
+        self.dwz = self.dwz + qdd;
     }
 
     /// Link `l`, turned by `(cos, sin)` of its plane angle, with its far origin at `next`;
@@ -524,49 +572,54 @@ impl NewtonEuler {
     fn link<const G: bool>(
         &mut self,
         model: &ArmModel,
-        o: &[[f64; 2]; 4],
+        o: &[[T; 2]; 4],
         l: usize,
-        (c, sn): (f64, f64),
-        next: [f64; 2],
-    ) -> LinkShare {
+        (c, sn): (T, T),
+        next: [T; 2],
+    ) -> LinkShare<T> {
         let link = &model.links[l];
         let com = &link.com;
         let (px, py) = (
             o[l][0] + c * com.x - sn * com.y,
             o[l][1] + sn * com.x + c * com.y,
         );
-        let pz = com.z;
+        let pz = T::splat(com.z);
         let r = self.rigid([px - self.pivot[0], py - self.pivot[1], pz]);
         let m = link.mass;
-        let acc = &self.acc;
+        let acc = self.acc;
         let force = [
-            m * (acc[0] + r[0]),
-            m * (acc[1] + r[1]),
-            m * (acc[2] + r[2]),
+            (acc[0] + r[0]) * m,
+            (acc[1] + r[1]) * m,
+            (acc[2] + r[2]) * m,
         ];
         // N = I dw + w x (I w) with dw_x = wy wz: its y and z components.
         let i = PlaneInertia::of(&link.inertia, c, sn);
         let (wy, wz) = (self.wy, self.wz);
-        let ny = (2.0 * i.xy * wy + i.xz * wz) * wz + i.yy * self.dwy + i.yz * self.dwz;
+        let ny = (i.xy * wy * 2.0 + i.xz * wz) * wz + i.yy * self.dwy + i.yz * self.dwz;
         let nz = i.zz * self.dwz + i.yz * self.dwy - i.xy * wy * wy;
         if l < 3 {
-            let r = self.rigid([next[0] - self.pivot[0], next[1] - self.pivot[1], 0.0]);
+            let r = self.rigid([
+                next[0] - self.pivot[0],
+                next[1] - self.pivot[1],
+                T::splat(0.0),
+            ]);
             self.acc = [acc[0] + r[0], acc[1] + r[1], acc[2] + r[2]];
             self.pivot = next;
         }
+        let zero = T::splat(0.0);
         let (weight_plane, weight_base) = if G {
             // The force that holds the weight up: -m g.
             let w = [
-                -m * self.gravity[0],
-                -m * self.gravity[1],
-                -m * self.gravity[2],
+                self.gravity[0] * -m,
+                self.gravity[1] * -m,
+                self.gravity[2] * -m,
             ];
             (
                 (w[0], w[1], px * w[1] - py * w[0]),
                 pz * w[0] - (px + self.a1) * w[2],
             )
         } else {
-            ((0.0, 0.0, 0.0), 0.0)
+            ((zero, zero, zero), zero)
         };
         LinkShare {
             plane: (force[0], force[1], nz + px * force[1] - py * force[0]),
