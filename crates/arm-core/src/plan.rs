@@ -17,7 +17,7 @@ use crate::error::{Error, check_finite};
 use crate::fk::{JointTrig, forward, forward_trig, joint_trig};
 use crate::ik::{Branch, TipTarget, ik_branch, ik_closest};
 use crate::jacobian::{Jacobian, jacobian_stylus};
-use crate::math::sqrt;
+use crate::math::{Lanes, sqrt};
 use crate::model::{ArmModel, Joints};
 use crate::planar::{self, Family, Motion, PlaneAngles, StylusLevers};
 use crate::rnea::rnea_trig;
@@ -242,51 +242,44 @@ impl Gram {
         (self.off[0].abs() <= lim) & (self.off[1].abs() <= lim) & (self.off[2].abs() <= lim)
     }
 
-    /// [`Gram::condition`] of several matrices side by side: the usual case (a decoupled
-    /// base joint, a well separated smallest root) as straight-line code over the lanes,
-    /// which the compiler packs into vector instructions and the processor overlaps; a
-    /// lane off that path takes [`Gram::condition`]. The arithmetic is the same, so the
-    /// results are the same bit for bit.
-    fn conditions<const N: usize>(g: &[Gram; N]) -> [(f64, f64); N] {
-        let mut fast = [false; N];
-        let mut tsd = [(0.0, 0.0, 0.0); N];
-        for l in 0..N {
-            tsd[l] = sym3_invariants(&g[l].block);
-            let (_, s, d) = tsd[l];
-            fast[l] = g[l].decoupled() & (d > 0.0) & (s > 0.0);
-        }
-        let mut x = [0.0; N];
-        for l in 0..N {
-            let (_, s, d) = tsd[l];
-            x[l] = d / s;
-        }
+    /// [`Gram::condition`] of four matrices side by side: the usual case (a decoupled
+    /// base joint, a well separated smallest root) in SIMD lanes; a lane off that path
+    /// takes [`Gram::condition`]. The operations are the same, so are the results, bit
+    /// for bit.
+    fn conditions(g: &[Gram; 4]) -> [(f64, f64); 4] {
+        let lane = |get: &dyn Fn(&Gram) -> f64| f64x4::new(core::array::from_fn(|l| get(&g[l])));
+        let block: [f64x4; 6] = core::array::from_fn(|k| lane(&|x| x.block[k]));
+        let (t, s, d) = sym3_invariants(&block);
         // Two Newton steps, as `smallest_root_near` takes before its first test.
-        let mut step = [0.0; N];
-        for _ in 0..2 {
-            for l in 0..N {
-                let (t, s, d) = tsd[l];
-                let (next, st, rising) = newton_step(x[l], t, s, d);
-                fast[l] &= rising;
-                x[l] = next;
-                step[l] = st;
-            }
-        }
-        let mut out = [(0.0, 0.0); N];
-        for l in 0..N {
-            let (t, s, _) = tsd[l];
-            fast[l] &= step[l] <= 1e-8 * x[l];
-            let h = largest_of_the_other_two(t, s, x[l]);
+        let x0 = d / s;
+        let (x1, _, dp0) = newton_step(x0, t, s, d);
+        let (x2, step, dp1) = newton_step(x1, t, s, d);
+        let h = largest_of_the_other_two(t, s, x2);
+        let (sa, da, dp0, dp1) = (s.to_array(), d.to_array(), dp0.to_array(), dp1.to_array());
+        let (xa, sta, ha) = (x2.to_array(), step.to_array(), h.to_array());
+        let mut fast = [false; 4];
+        let mut lo = [0.0; 4];
+        let mut hi = [0.0; 4];
+        for l in 0..4 {
             let g00 = g[l].g00;
-            let (lo, hi) = (
-                if g00 < x[l] { g00 } else { x[l] },
-                if g00 > h { g00 } else { h },
-            );
-            out[l] = condition_of_extremes(lo, hi);
+            fast[l] = g[l].decoupled()
+                & (da[l] > 0.0)
+                & (sa[l] > 0.0)
+                & (dp0[l] > 0.0)
+                & (dp1[l] > 0.0)
+                & (sta[l] <= 1e-8 * xa[l]);
+            lo[l] = if g00 < xa[l] { g00 } else { xa[l] };
+            hi[l] = if g00 > ha[l] { g00 } else { ha[l] };
         }
-        for l in 0..N {
-            if !fast[l] {
-                out[l] = g[l].condition();
-            }
+        let mut out = [(0.0, 0.0); 4];
+        let (sl, sh) = (f64x4::new(lo).sqrt().to_array(), f64x4::new(hi).sqrt().to_array());
+        for l in 0..4 {
+            // As `condition_of_extremes`, whose roots and division these are.
+            out[l] = if fast[l] && lo[l] > 0.0 {
+                (sh[l] / sl[l], sl[l])
+            } else {
+                g[l].condition()
+            };
         }
         out
     }
@@ -369,9 +362,9 @@ fn sym3_extreme_eigenvalues(b: &[f64; 6]) -> (f64, f64) {
 }
 
 /// The trace t, the sum of the principal 2x2 minors s and the determinant d of a symmetric
-/// 3x3 matrix (upper triangle).
+/// 3x3 matrix (upper triangle), of one matrix or several in lanes.
 #[inline(always)]
-fn sym3_invariants(b: &[f64; 6]) -> (f64, f64, f64) {
+fn sym3_invariants<T: Lanes>(b: &[T; 6]) -> (T, T, T) {
     let [a00, a01, a02, a11, a12, a22] = *b;
     let t = a00 + a11 + a22;
     let m0 = a11 * a22 - a12 * a12;
@@ -383,20 +376,20 @@ fn sym3_invariants(b: &[f64; 6]) -> (f64, f64, f64) {
 /// With the smallest root x known, the other two have the sum `u = t - x` and the product
 /// `v = s - x u` (no division); the larger, without cancellation.
 #[inline(always)]
-fn largest_of_the_other_two(t: f64, s: f64, x: f64) -> f64 {
+fn largest_of_the_other_two<T: Lanes>(t: T, s: T, x: T) -> T {
     let u = t - x;
     let v = s - x * u;
-    0.5 * (u + sqrt((u * u - 4.0 * v).max(0.0)))
+    (u + (u * u - v * 4.0).max0().sqrt()) * 0.5
 }
 
-/// One Newton step on `x^3 - t x^2 + s x - d`: the new x, the step, and whether the
-/// derivative was positive (the step is meaningful).
+/// One Newton step on `x^3 - t x^2 + s x - d`: the new x, the step, and the derivative
+/// (the step means something when it is positive).
 #[inline(always)]
-fn newton_step(x: f64, t: f64, s: f64, d: f64) -> (f64, f64, bool) {
+fn newton_step<T: Lanes>(x: T, t: T, s: T, d: T) -> (T, T, T) {
     let p = ((x - t) * x + s) * x - d;
-    let dp = (3.0 * x - 2.0 * t) * x + s;
+    let dp = (x * 3.0 - t * 2.0) * x + s;
     let step = -p / dp;
-    (x + step, step, dp > 0.0)
+    (x + step, step, dp)
 }
 
 /// The smallest root of `x^3 - t x^2 + s x - d` by Newton's method from 0 when it
@@ -406,8 +399,8 @@ fn smallest_root_near(t: f64, s: f64, d: f64) -> Option<f64> {
     // The first Newton step from 0 is d / s.
     let mut x = d / s;
     for i in 0..8 {
-        let (next, step, rising) = newton_step(x, t, s, d);
-        if !rising {
+        let (next, step, dp) = newton_step(x, t, s, d);
+        if dp <= 0.0 {
             break;
         }
         x = next;

@@ -19,12 +19,10 @@
 
 use core::f64::consts::FRAC_PI_2;
 
-use core::ops::{Add, Mul, Neg, Sub};
-
 use nalgebra::{Matrix4, Vector3};
 
 use crate::fk::Kinematics;
-use crate::math::sin_cos;
+use crate::math::{Lanes, sin_cos};
 use crate::model::{ArmModel, Joints};
 
 /// The geometry of a model of the family; `None` from [`Family::of`] for other models.
@@ -415,36 +413,6 @@ pub(crate) struct Motion<T> {
     pub(crate) gravity: [T; 3],
 }
 
-/// A number or several side by side (`wide`'s SIMD vectors): the frame-1 recursion is
-/// written once for both, so the lanes give the scalar results bit for bit (the same
-/// operations in the same order).
-pub(crate) trait Lanes:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Neg<Output = Self>
-    + Add<f64, Output = Self>
-    + Sub<f64, Output = Self>
-    + Mul<f64, Output = Self>
-{
-    fn splat(x: f64) -> Self;
-}
-
-impl Lanes for f64 {
-    #[inline(always)]
-    fn splat(x: f64) -> f64 {
-        x
-    }
-}
-
-impl Lanes for wide::f64x4 {
-    #[inline(always)]
-    fn splat(x: f64) -> wide::f64x4 {
-        wide::f64x4::splat(x)
-    }
-}
-
 /// Inverse dynamics and the gravity torques g(q) of [`gravity_in_plane`] in one pass (the
 /// links' weights `-m gp` are a part of the forces the recursion computes anyway), for
 /// the plane angles' cosines `c` and sines `s`; lanes side by side when `T` is a SIMD
@@ -723,6 +691,55 @@ mod tests {
         let scale = want.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
         for (g, w) in got.iter().zip(want) {
             assert!((g - w).abs() <= rel * scale, "{what}: {got:?} vs {want:?}");
+        }
+    }
+
+    /// Four states in SIMD lanes give each state's scalar results bit for bit, and the
+    /// fused gravity torques equal [`gravity_in_plane`].
+    #[test]
+    fn lanes_equal_one_state_at_a_time() {
+        use wide::f64x4;
+        let mut r = StdRng::seed_from_u64(42);
+        for n in 0..100 {
+            let mut m = ArmModel::dtu();
+            m.dh[0].alpha = if n % 2 == 0 { FRAC_PI_2 } else { -FRAC_PI_2 };
+            m.dh[0].a = r.random_range(-0.05..0.05);
+            for link in &mut m.links {
+                link.com = Vector3::from_fn(|_, _| r.random_range(-0.05..0.05));
+                let a = nalgebra::Matrix3::from_fn(|_, _| r.random_range(-0.01..0.01));
+                link.inertia = a * a.transpose();
+            }
+            let f = Family::of(&m).unwrap();
+            let states: [(PlaneAngles, Motion<f64>); 4] = core::array::from_fn(|_| {
+                let q = Joints::from_fn(|_, _| r.random_range(-3.0..3.0));
+                let a = PlaneAngles::from_q(&m, &q);
+                let g = Vector3::from_fn(|_, _| r.random_range(-10.0..10.0));
+                let motion = Motion {
+                    qd: core::array::from_fn(|_| r.random_range(-5.0..5.0)),
+                    qdd: core::array::from_fn(|_| r.random_range(-20.0..20.0)),
+                    gravity: [g.x, g.y, g.z],
+                };
+                (a, motion)
+            });
+            let lane = |get: &dyn Fn(usize) -> f64| f64x4::new(core::array::from_fn(get));
+            let c = core::array::from_fn(|k| lane(&|i| states[i].0.c[k]));
+            let sn = core::array::from_fn(|k| lane(&|i| states[i].0.s[k]));
+            let motion = Motion {
+                qd: core::array::from_fn(|j| lane(&|i| states[i].1.qd[j])),
+                qdd: core::array::from_fn(|j| lane(&|i| states[i].1.qdd[j])),
+                gravity: core::array::from_fn(|k| lane(&|i| states[i].1.gravity[k])),
+            };
+            let (tau4, g4) = newton_euler::<true, f64x4>(&f, &m, &c, &sn, &motion);
+            for (i, (a, mo)) in states.iter().enumerate() {
+                let (tau, g) = newton_euler::<true, f64>(&f, &m, &a.c, &a.s, mo);
+                for j in 0..4 {
+                    assert_eq!(tau4[j].to_array()[i].to_bits(), tau[j].to_bits());
+                    assert_eq!(g4[j].to_array()[i].to_bits(), g[j].to_bits());
+                }
+                let gp = Vector3::from(mo.gravity);
+                let want = gravity_in_plane(&f, &m, a, &gp);
+                close("fused gravity", &g, want.as_slice(), 1e-12);
+            }
         }
     }
 
