@@ -446,12 +446,34 @@ fn sym3_largest_eigenvalue(a: &Matrix3<f64>) -> f64 {
 /// offset combined.
 #[must_use]
 pub fn circle_distance(circle: &Circle, p: &Vector3<f64>) -> f64 {
-    let d = p - circle.centre;
-    let a = d.dot(&circle.u);
-    let b = d.dot(&circle.v);
-    let n = d - circle.u * a - circle.v * b;
-    let radial = sqrt(a * a + b * b) - circle.radius;
-    sqrt(radial * radial + n.norm_squared())
+    distance_to_circle(circle, [p.x, p.y, p.z])
+}
+
+/// [`circle_distance`] of one point or of several in lanes (same operations).
+#[inline(always)]
+fn distance_to_circle<T: Lanes>(circle: &Circle, p: [T; 3]) -> T {
+    let (c, u, v) = (&circle.centre, &circle.u, &circle.v);
+    let d = [p[0] - c.x, p[1] - c.y, p[2] - c.z];
+    let dot = |w: &Vector3<f64>| d[0] * w.x + d[1] * w.y + d[2] * w.z;
+    let (a, b) = (dot(u), dot(v));
+    let n: [T; 3] = core::array::from_fn(|i| d[i] - a * u[i] - b * v[i]);
+    let radial = (a * a + b * b).sqrt() - circle.radius;
+    (radial * radial + (n[0] * n[0] + n[1] * n[1] + n[2] * n[2])).sqrt()
+}
+
+/// The distances of the tips of `samples` from the circle, four at a time in lanes.
+fn sample_distances(circle: &Circle, samples: &mut [Sample]) {
+    let mut groups = samples.chunks_exact_mut(4);
+    for ss in &mut groups {
+        let lane = |k: usize| f64x4::new(core::array::from_fn(|l| ss[l].tip[k]));
+        let d = distance_to_circle(circle, [lane(0), lane(1), lane(2)]).to_array();
+        for (s, d) in ss.iter_mut().zip(d) {
+            s.deviation = d;
+        }
+    }
+    for s in groups.into_remainder() {
+        s.deviation = circle_distance(circle, &s.tip);
+    }
 }
 
 /// One configuration of problem 3 with its conditioning (problem 8) and statics (problem 9).
@@ -1051,11 +1073,11 @@ pub fn plan_into<const K: usize, const S: usize>(
         }
         samples_dynamics(model, family.as_ref(), &trig[..chunk.len()], chunk);
         conditions_into(&grams[..chunk.len()], &mut conds[..chunk.len()]);
+        sample_distances(circle, chunk);
         for (k, slot) in chunk.iter_mut().enumerate() {
             (slot.condition, slot.sigma_min) = conds[k];
             path_conditioning.add(slot.condition, slot.sigma_min, cfg.singular_threshold);
-            let dev = circle_distance(circle, &slot.tip);
-            slot.deviation = dev;
+            let dev = slot.deviation;
             sum_sq += dev * dev;
             if dev > deviation.max {
                 deviation.max = dev;
@@ -1100,19 +1122,19 @@ fn task_space_state(
 }
 
 fn torque_peaks(samples: &[Sample], stall: f64) -> TorquePeaks {
-    let mut gravity = Joints::zeros();
-    let mut payload = Joints::zeros();
-    let mut dynamic = Joints::zeros();
-    let mut total = Joints::zeros();
+    // The four joints side by side in one SIMD vector.
+    let v = |j: &Joints| f64x4::new([j[0], j[1], j[2], j[3]]);
+    let zero = f64x4::ZERO;
+    let (mut gravity, mut payload, mut dynamic, mut total) = (zero, zero, zero, zero);
     for s in samples {
-        for j in 0..4 {
-            let tot = s.tau[j] - s.tau_payload[j];
-            gravity[j] = gravity[j].max(s.tau_gravity[j].abs());
-            payload[j] = payload[j].max(s.tau_payload[j].abs());
-            dynamic[j] = dynamic[j].max(s.tau[j].abs());
-            total[j] = total[j].max(tot.abs());
-        }
+        let (tau, load) = (v(&s.tau), v(&s.tau_payload));
+        gravity = gravity.max(v(&s.tau_gravity).abs());
+        payload = payload.max(load.abs());
+        dynamic = dynamic.max(tau.abs());
+        total = total.max((tau - load).abs());
     }
+    let j = |x: f64x4| Joints::from(x.to_array());
+    let (gravity, payload, dynamic, total) = (j(gravity), j(payload), j(dynamic), j(total));
     let (worst, max) = total.argmax();
     TorquePeaks {
         gravity,
