@@ -170,11 +170,11 @@ pub fn condition_mm(j: &Jacobian) -> Result<(f64, f64), Error> {
 /// `1e6 Jv_a . Jv_b + Jw_a . Jw_b`, kept as the base joint's diagonal entry, the rest of
 /// its row, and the upper triangle of the block of joints 2..4.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Gram {
-    pub(crate) g00: f64,
-    pub(crate) off: [f64; 3],
+pub(crate) struct Gram<T = f64> {
+    pub(crate) g00: T,
+    pub(crate) off: [T; 3],
     /// `(1,1) (1,2) (1,3) (2,2) (2,3) (3,3)`.
-    pub(crate) block: [f64; 6],
+    pub(crate) block: [T; 6],
 }
 
 /// Points computed before their condition numbers (see [`plan_into`]).
@@ -272,7 +272,10 @@ impl Gram {
             hi[l] = if g00 > ha[l] { g00 } else { ha[l] };
         }
         let mut out = [(0.0, 0.0); 4];
-        let (sl, sh) = (f64x4::new(lo).sqrt().to_array(), f64x4::new(hi).sqrt().to_array());
+        let (sl, sh) = (
+            f64x4::new(lo).sqrt().to_array(),
+            f64x4::new(hi).sqrt().to_array(),
+        );
         for l in 0..4 {
             // As `condition_of_extremes`, whose roots and division these are.
             out[l] = if fast[l] && lo[l] > 0.0 {
@@ -742,11 +745,13 @@ fn point_statics(
 ) -> Result<PointStatics, Error> {
     if let Some(f) = family {
         let a = PlaneAngles::from_joint_trig(trig);
-        let levers = StylusLevers::with_origins(f, model, &a, &planar::origins(f, model, &a));
+        let o = planar::origins(f, model, &a);
+        let levers = StylusLevers::with_origins(f, model, &a.c, &a.s, &o);
+        let load = planar::in_plane(f, [payload.x, payload.y, payload.z], trig[0]);
         return Ok(PointStatics {
-            tip: levers.tip_in_base(model, trig[0]),
+            tip: Vector3::from(levers.tip_in_base(model, trig[0])),
             gram: levers.gram_mm().checked()?,
-            tau_payload: levers.transpose_times(&planar::in_plane_frame(f, payload, trig[0])),
+            tau_payload: Joints::from(levers.transpose_times(&load)),
         });
     }
     let kin = forward_trig(model, q, trig);

@@ -82,14 +82,7 @@ impl PlaneAngles {
     /// From the joints' sines and cosines (offsets included), by angle addition.
     #[inline]
     pub(crate) fn from_joint_trig(t: &[(f64, f64); 4]) -> PlaneAngles {
-        let mut c = [0.0; 3];
-        let mut s = [0.0; 3];
-        (s[0], c[0]) = t[1];
-        for k in 1..3 {
-            let (sk, ck) = t[k + 1];
-            c[k] = c[k - 1] * ck - s[k - 1] * sk;
-            s[k] = s[k - 1] * ck + c[k - 1] * sk;
-        }
+        let (c, s) = plane_trig(t);
         PlaneAngles { c, s }
     }
 
@@ -108,6 +101,20 @@ impl PlaneAngles {
         }
         PlaneAngles { c, s }
     }
+}
+
+/// The cosines and sines of the plane angles from the joints' `(sin, cos)` by angle
+/// addition, of one point or of several in lanes.
+#[inline(always)]
+pub(crate) fn plane_trig<T: Lanes>(t: &[(T, T); 4]) -> ([T; 3], [T; 3]) {
+    let mut c = [t[1].1; 3];
+    let mut s = [t[1].0; 3];
+    for k in 1..3 {
+        let (sk, ck) = t[k + 1];
+        c[k] = c[k - 1] * ck - s[k - 1] * sk;
+        s[k] = s[k - 1] * ck + c[k - 1] * sk;
+    }
+    (c, s)
 }
 
 /// The components of a link's inertia tensor about its CoM, in frame 1 axes, that the
@@ -155,13 +162,7 @@ struct Terms {
 /// The origins o1 = 0, o2, o3 and frame 4's, in the plane (`o[k]` is frame k+1's).
 #[inline(always)]
 pub(crate) fn origins(f: &Family, model: &ArmModel, a: &PlaneAngles) -> [[f64; 2]; 4] {
-    let mut o = [[0.0; 2]; 4];
-    for k in 0..2 {
-        o[k + 1] = [o[k][0] + f.a[k] * a.c[k], o[k][1] + f.a[k] * a.s[k]];
-    }
-    let last = model.dh[3].a;
-    o[3] = [o[2][0] + last * a.c[2], o[2][1] + last * a.s[2]];
-    o
+    origins_of(f, model, &a.c, &a.s)
 }
 
 /// Link l's CoM in the plane (x, y; its z is the CoM's own z).
@@ -209,14 +210,14 @@ fn terms(f: &Family, model: &ArmModel, a: &PlaneAngles) -> Terms {
     t
 }
 
-#[inline]
-fn dot2(a: &[f64; 2], b: &[f64; 2]) -> f64 {
+#[inline(always)]
+fn dot2<T: Lanes>(a: &[T; 2], b: &[T; 2]) -> T {
     a[0] * b[0] + a[1] * b[1]
 }
 
 /// `a_x b_y - a_y b_x = (e_z x a) . b`.
-#[inline]
-fn cross2(a: &[f64; 2], b: &[f64; 2]) -> f64 {
+#[inline(always)]
+fn cross2<T: Lanes>(a: &[T; 2], b: &[T; 2]) -> T {
     a[0] * b[1] - a[1] * b[0]
 }
 
@@ -307,9 +308,15 @@ pub(crate) fn coriolis_matrix(
 /// A base-frame vector `v` in frame 1, `R01^T v`, given `(sin, cos)` of joint 1's angle
 /// (offset included): `Rx(alpha1)^T Rz(theta1)^T v` with `cos alpha1 = 0`.
 #[inline(always)]
-pub(crate) fn in_plane_frame(f: &Family, v: &Vector3<f64>, (s1, c1): (f64, f64)) -> Vector3<f64> {
-    let (u, w) = (c1 * v.x + s1 * v.y, c1 * v.y - s1 * v.x);
-    Vector3::new(u, f.s * v.z, -f.s * w)
+pub(crate) fn in_plane_frame(f: &Family, v: &Vector3<f64>, trig: (f64, f64)) -> Vector3<f64> {
+    Vector3::from(in_plane(f, [v.x, v.y, v.z], trig))
+}
+
+/// [`in_plane_frame`] of one vector or of several in lanes.
+#[inline(always)]
+pub(crate) fn in_plane<T: Lanes>(f: &Family, v: [T; 3], (s1, c1): (T, T)) -> [T; 3] {
+    let (u, w) = (c1 * v[0] + s1 * v[1], c1 * v[1] - s1 * v[0]);
+    [u, v[2] * f.s, -(w * f.s)]
 }
 
 /// Gravity in frame 1: `R01^T gravity`. Needs q1 only for a horizontal component.
@@ -473,7 +480,12 @@ pub(crate) fn newton_euler<const G: bool, T: Lanes>(
 
 /// [`origins`] for the cosines and sines of the plane angles in lanes.
 #[inline(always)]
-fn origins_of<T: Lanes>(f: &Family, model: &ArmModel, c: &[T; 3], s: &[T; 3]) -> [[T; 2]; 4] {
+pub(crate) fn origins_of<T: Lanes>(
+    f: &Family,
+    model: &ArmModel,
+    c: &[T; 3],
+    s: &[T; 3],
+) -> [[T; 2]; 4] {
     let zero = T::splat(0.0);
     let mut o = [[zero; 2]; 4];
     for k in 0..2 {
@@ -605,31 +617,33 @@ impl<T: Lanes> NewtonEuler<T> {
 /// `(-r_y, r_x, 0; 0, 0, 1)` for joints 2..4 (r: the tip from the joint's axis, in the
 /// plane); rotating all rows alike leaves `J^T J` and `J^T F` unchanged.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct StylusLevers {
+pub(crate) struct StylusLevers<T = f64> {
     s: f64,
     /// The tip in frame 1.
-    p: [f64; 3],
+    p: [T; 3],
     /// The tip's x from the base axis (`p_x + a1`).
-    x0: f64,
+    x0: T,
     /// In-plane vectors from the axes of joints 2..4 (through o1, o2, o3) to the tip.
-    r: [[f64; 2]; 3],
+    r: [[T; 2]; 3],
 }
 
-impl StylusLevers {
-    /// The levers, with the origins of frames 1..4 (in the plane) given.
-    #[inline]
+impl<T: Lanes> StylusLevers<T> {
+    /// The levers for the plane angles' cosines `c` and sines `sn`, with the origins of
+    /// frames 1..4 (in the plane) given; one point or several in lanes.
+    #[inline(always)]
     pub(crate) fn with_origins(
         f: &Family,
         model: &ArmModel,
-        a: &PlaneAngles,
-        o: &[[f64; 2]; 4],
-    ) -> StylusLevers {
+        c: &[T; 3],
+        sn: &[T; 3],
+        o: &[[T; 2]; 4],
+    ) -> StylusLevers<T> {
         let t = &model.tool.translation.vector;
-        let (c, s) = (a.c[2], a.s[2]);
+        let (c, s) = (c[2], sn[2]);
         let p = [
             o[3][0] + c * t.x - s * t.y,
             o[3][1] + s * t.x + c * t.y,
-            t.z,
+            T::splat(t.z),
         ];
         StylusLevers {
             s: f.s,
@@ -641,40 +655,40 @@ impl StylusLevers {
 
     /// The tip in the base frame: `o1 + R01 p` with `(sin, cos)` of joint 1's angle
     /// (offset included), `R01`'s columns `(c1, s1, 0)`, `(0, 0, s)`, `(s s1, -s c1, 0)`.
-    #[inline]
-    pub(crate) fn tip_in_base(&self, model: &ArmModel, (s1, c1): (f64, f64)) -> Vector3<f64> {
-        let sz = self.s * self.p[2];
-        Vector3::new(
+    #[inline(always)]
+    pub(crate) fn tip_in_base(&self, model: &ArmModel, (s1, c1): (T, T)) -> [T; 3] {
+        let sz = self.p[2] * self.s;
+        [
             self.x0 * c1 + sz * s1,
             self.x0 * s1 - sz * c1,
-            model.dh[0].d + self.s * self.p[1],
-        )
+            self.p[1] * self.s + model.dh[0].d,
+        ]
     }
 
     /// `J^T J` with the linear rows in millimetres (see [`crate::plan::condition_mm`]).
-    #[inline]
-    pub(crate) fn gram_mm(&self) -> crate::plan::Gram {
+    #[inline(always)]
+    pub(crate) fn gram_mm(&self) -> crate::plan::Gram<T> {
         let r = &self.r;
         let pz = self.p[2];
-        let g = |j: usize, k: usize| 1.0e6 * dot2(&r[j], &r[k]) + 1.0;
+        let g = |j: usize, k: usize| dot2(&r[j], &r[k]) * 1.0e6 + 1.0;
         crate::plan::Gram {
-            g00: 1.0e6 * (self.x0 * self.x0 + pz * pz) + 1.0,
-            off: core::array::from_fn(|k| -1.0e6 * self.s * pz * r[k][1]),
+            g00: (self.x0 * self.x0 + pz * pz) * 1.0e6 + 1.0,
+            off: core::array::from_fn(|k| pz * (-1.0e6 * self.s) * r[k][1]),
             block: [g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)],
         }
     }
 
     /// `J^T F` of the linear rows for a force given in frame 1, N m.
-    #[inline]
-    pub(crate) fn transpose_times(&self, force: &Vector3<f64>) -> Joints {
-        let fp = [force.x, force.y];
+    #[inline(always)]
+    pub(crate) fn transpose_times(&self, force: &[T; 3]) -> [T; 4] {
+        let fp = [force[0], force[1]];
         let r = &self.r;
-        Joints::new(
-            self.s * (self.p[2] * force.x - self.x0 * force.z),
+        [
+            (self.p[2] * force[0] - self.x0 * force[2]) * self.s,
             cross2(&r[0], &fp),
             cross2(&r[1], &fp),
             cross2(&r[2], &fp),
-        )
+        ]
     }
 }
 
@@ -763,15 +777,10 @@ mod tests {
             let q = Joints::from_fn(|_, _| r.random_range(-3.0..3.0));
             let trig = joint_trig(&m, &q);
             let a = PlaneAngles::from_joint_trig(&trig);
-            let lev = StylusLevers::with_origins(&f, &m, &a, &origins(&f, &m, &a));
+            let lev = StylusLevers::with_origins(&f, &m, &a.c, &a.s, &origins(&f, &m, &a));
             let kin = forward(&m, &q);
             let tip = kin.stylus(&m).translation.vector;
-            close(
-                "tip",
-                lev.tip_in_base(&m, trig[0]).as_slice(),
-                tip.as_slice(),
-                1e-14,
-            );
+            close("tip", &lev.tip_in_base(&m, trig[0]), tip.as_slice(), 1e-14);
             let j = jacobian_stylus(&m, &kin);
             let want = crate::plan::Gram::of_jacobian(&j);
             let got = lev.gram_mm();
@@ -785,8 +794,8 @@ mod tests {
             close("Gram", &flat(&got), &flat(&want), 1e-13);
             let force = Vector3::from_fn(|_, _| r.random_range(-2.0..2.0));
             let want = j.fixed_view::<3, 4>(0, 0).transpose() * force;
-            let got = lev.transpose_times(&in_plane_frame(&f, &force, trig[0]));
-            close("J^T F", got.as_slice(), want.as_slice(), 1e-13);
+            let got = lev.transpose_times(&in_plane_frame(&f, &force, trig[0]).into());
+            close("J^T F", &got, want.as_slice(), 1e-13);
         }
     }
 }
