@@ -3,7 +3,8 @@
 use nalgebra::Vector3;
 
 use crate::error::{Error, check_finite};
-use crate::ik::{Branch, TipTarget, ik_branch};
+use crate::fk::JointTrig;
+use crate::ik::{Branch, TipTarget, ik_branch, ik_branch_trig};
 use crate::math::sin_cos;
 use crate::model::{ArmModel, Joints};
 
@@ -124,6 +125,30 @@ pub fn circle_configurations(
         let target = TipTarget { position: p, pitch };
         let sol = ik_branch(model, &target, branch).map_err(|e| e.at(j))?;
         *slot = sol.valid().map_err(|e| e.at(j))?;
+    }
+    Ok(())
+}
+
+/// [`circle_configurations`] with each configuration's joint sines and cosines (as
+/// [`crate::fk::joint_trig`] gives them, to rounding) from the closed form itself, into
+/// `trig` (at least as long as `out`).
+pub(crate) fn circle_configurations_trig(
+    model: &ArmModel,
+    circle: &Circle,
+    pitch: f64,
+    branch: Branch,
+    out: &mut [Joints],
+    trig: &mut [JointTrig],
+) -> Result<(), Error> {
+    circle.validate()?;
+    check_finite(&[pitch], "pitch")?;
+    let n = out.len();
+    for (j, (slot, t)) in out.iter_mut().zip(trig.iter_mut()).enumerate() {
+        let p = circle.point(Circle::sample_angle(j, n));
+        let target = TipTarget { position: p, pitch };
+        let (sol, st) = ik_branch_trig(model, &target, branch).map_err(|e| e.at(j))?;
+        *slot = sol.valid().map_err(|e| e.at(j))?;
+        *t = st;
     }
     Ok(())
 }

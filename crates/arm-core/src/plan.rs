@@ -11,7 +11,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::circle::{Circle, circle_configurations};
+use crate::circle::{Circle, circle_configurations_trig};
 use crate::dynamics::{AX12A_STALL_TORQUE, gravity};
 use crate::error::{Error, check_finite};
 use crate::fk::{JointTrig, forward, forward_trig, joint_trig};
@@ -912,22 +912,29 @@ pub fn plan_into<const K: usize, const S: usize>(
 
     // Problem 3, 8, 9 on the circle's configurations.
     let mut qs = [Joints::zeros(); K];
+    // The closed form's own sines and cosines of the configurations' angles.
+    let mut config_trig = [[(0.0, 1.0); 4]; K];
     let nc = cfg.configurations;
-    circle_configurations(model, circle, cfg.pitch, cfg.branch, &mut qs[..nc])?;
+    circle_configurations_trig(
+        model,
+        circle,
+        cfg.pitch,
+        cfg.branch,
+        &mut qs[..nc],
+        &mut config_trig[..nc],
+    )?;
     let family = Family::of(model);
     let payload = payload_force(model, cfg.payload);
     let mut circle_conditioning = Conditioning::new();
     let mut grams = [Gram::ZERO; CHUNK];
     let mut conds = [(0.0, 0.0); CHUNK];
     let mut trig = [[(0.0, 1.0); 4]; CHUNK];
-    for (c, (chunk, qs)) in out.configs[..nc]
+    for (c, ((chunk, qs), trig)) in out.configs[..nc]
         .chunks_mut(CHUNK)
         .zip(qs[..nc].chunks(CHUNK))
+        .zip(config_trig[..nc].chunks(CHUNK))
         .enumerate()
     {
-        for (t, q) in trig.iter_mut().zip(qs) {
-            *t = joint_trig(model, q);
-        }
         for (k, (slot, q)) in chunk.iter_mut().zip(qs).enumerate() {
             let j = c * CHUNK + k;
             let pt = point_statics(model, family.as_ref(), q, &trig[k], &payload)
