@@ -880,7 +880,12 @@ impl<const K: usize, const S: usize> CirclePlan<K, S> {
             n_configs: 0,
             knots: [ZERO_STATE; K],
             n_knots: 0,
-            path: JointPath::ExactCircle(QuinticTrajectory::empty()),
+            // The variant the settings will fill (refilled in place when quintic).
+            path: if cfg.interpolant == Interpolant::Quintic {
+                JointPath::Quintic(QuinticTrajectory::empty())
+            } else {
+                JointPath::ExactCircle(QuinticTrajectory::empty())
+            },
             samples: [ZERO_SAMPLE; S],
             n_samples: 0,
             deviation: Deviation::default(),
@@ -987,9 +992,15 @@ pub fn plan_into<const K: usize, const S: usize>(
 
     let step = Circle::sample_angle(1, nk);
     let law = || QuinticTrajectory::<K, 1>::through(&phi_knots[..nk], cfg.segment_time);
-    out.path = match cfg.interpolant {
+    match cfg.interpolant {
         Interpolant::Quintic => {
-            JointPath::Quintic(QuinticTrajectory::through(&knots[..nk], cfg.segment_time)?)
+            // Refilled in place: 37 segments are 7 KB, not worth building and moving.
+            if !matches!(out.path, JointPath::Quintic(_)) {
+                out.path = JointPath::Quintic(QuinticTrajectory::empty());
+            }
+            if let JointPath::Quintic(t) = &mut out.path {
+                t.refill(&knots[..nk], cfg.segment_time)?;
+            }
         }
         Interpolant::JointSpline => {
             let mut pts = [Joints::zeros(); K];
@@ -1005,7 +1016,8 @@ pub fn plan_into<const K: usize, const S: usize>(
                 end: slope(&pts[nk - 1], Circle::sample_angle(nk - 1, nk))
                     .map_err(|e| e.at(nk - 1))?,
             };
-            JointPath::JointSpline(CubicSpline::through(&pts[..nk], step, ends)?, law()?)
+            out.path =
+                JointPath::JointSpline(CubicSpline::through(&pts[..nk], step, ends)?, law()?);
         }
         Interpolant::TaskSpline => {
             let mut pts = [Vector3::zeros(); K];
@@ -1016,10 +1028,10 @@ pub fn plan_into<const K: usize, const S: usize>(
                 start: circle.tangent(0.0),
                 end: circle.tangent(Circle::sample_angle(nk - 1, nk)),
             };
-            JointPath::TaskSpline(CubicSpline::through(&pts[..nk], step, ends)?, law()?)
+            out.path = JointPath::TaskSpline(CubicSpline::through(&pts[..nk], step, ends)?, law()?);
         }
-        Interpolant::ExactCircle => JointPath::ExactCircle(law()?),
-    };
+        Interpolant::ExactCircle => out.path = JointPath::ExactCircle(law()?),
+    }
 
     // Samples (problems 7, 8, 10).
     let ns = cfg.samples;

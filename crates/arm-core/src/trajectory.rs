@@ -163,6 +163,17 @@ impl<const N: usize, const D: usize> QuinticTrajectory<N, D> {
     /// Quintic segments between consecutive `knots`, `segment_time` seconds each. Needs
     /// 2..=N+1 knots.
     pub fn through(knots: &[State<D>], segment_time: f64) -> Result<Self, Error> {
+        let mut t = Self::empty();
+        t.refill(knots, segment_time)?;
+        Ok(t)
+    }
+
+    /// [`QuinticTrajectory::through`] into this trajectory, in place (with many segments
+    /// a trajectory is kilobytes: refill one rather than build and move a new one). On an
+    /// error it is left without segments.
+    pub fn refill(&mut self, knots: &[State<D>], segment_time: f64) -> Result<(), Error> {
+        self.len = 0;
+        self.segment_time = 0.0;
         check_duration(segment_time)?;
         if knots.len() < 2 {
             return Err(Error::InvalidInput {
@@ -177,18 +188,19 @@ impl<const N: usize, const D: usize> QuinticTrajectory<N, D> {
                 capacity: N,
             });
         }
-        let mut segments = [Quintic {
-            coeffs: [SVector::zeros(); 6],
-            duration: segment_time,
-        }; N];
-        for (k, seg) in segments.iter_mut().take(n).enumerate() {
-            *seg = Quintic::new(&knots[k], &knots[k + 1], segment_time).map_err(|e| e.at(k))?;
+        for (k, seg) in self.segments.iter_mut().enumerate() {
+            *seg = if k < n {
+                Quintic::new(&knots[k], &knots[k + 1], segment_time).map_err(|e| e.at(k))?
+            } else {
+                Quintic {
+                    coeffs: [SVector::zeros(); 6],
+                    duration: segment_time,
+                }
+            };
         }
-        Ok(QuinticTrajectory {
-            segments,
-            len: n,
-            segment_time,
-        })
+        self.len = n;
+        self.segment_time = segment_time;
+        Ok(())
     }
 
     /// The segments, in order (A, B, C, D for problem 6).

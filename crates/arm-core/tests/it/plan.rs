@@ -440,12 +440,20 @@ fn plan_into_a_reused_plan_equals_a_fresh_plan() {
         Err(Error::Capacity { needed: 1000, .. })
     ));
     assert!(out.samples().is_empty() && out.configurations().is_empty());
-    // The empty plan's placeholder path evaluates without panicking.
-    let empty: DefaultPlan = CirclePlan::empty(&first);
-    if let arm_core::plan::JointPath::ExactCircle(law) = &empty.path {
-        assert_eq!(law.eval(1.0).q[0], 0.0);
-    } else {
-        panic!("the empty plan's path is a time law");
+    // The empty plan's placeholder path (the variant its settings fill) evaluates to rest
+    // at zero without panicking.
+    use arm_core::plan::JointPath;
+    for cfg in [first, second] {
+        let empty: DefaultPlan = CirclePlan::empty(&cfg);
+        assert_eq!(empty.path.duration(), 0.0);
+        match &empty.path {
+            JointPath::Quintic(t) => {
+                assert_eq!(cfg.interpolant, Interpolant::Quintic);
+                assert_eq!(t.eval(1.0).q, Joints::zeros());
+            }
+            JointPath::ExactCircle(law) => assert_eq!(law.eval(1.0).q[0], 0.0),
+            _ => panic!("unexpected placeholder for {:?}", cfg.interpolant),
+        }
     }
 }
 

@@ -386,3 +386,32 @@ fn task_solver_agrees_with_inverse_velocity_and_refuses_singularities() {
         Err(Error::NonFinite { .. })
     ));
 }
+
+#[test]
+fn refill_in_place_equals_a_new_trajectory_and_an_error_leaves_it_empty() {
+    use arm_core::trajectory::{QuinticTrajectory, State};
+    let knots: Vec<State<4>> = (0..6)
+        .map(|k| {
+            let x = k as f64;
+            State {
+                q: Joints::new(x, -x, 0.5 * x, 1.0),
+                qd: Joints::new(0.1 * x, 0.0, -0.2, 0.3),
+                qdd: Joints::zeros(),
+            }
+        })
+        .collect();
+    let mut t: QuinticTrajectory<8> = QuinticTrajectory::through(&knots[..3], 0.5).unwrap();
+    t.refill(&knots, 1.5).unwrap();
+    assert_eq!(t, QuinticTrajectory::<8>::through(&knots, 1.5).unwrap());
+    assert_eq!(t.segments().len(), 5);
+    // Too many knots for the capacity: an error, and nothing left to mistake for a result.
+    let many: Vec<State<4>> = (0..10).map(|_| knots[0]).collect();
+    assert!(matches!(
+        t.refill(&many, 1.0),
+        Err(arm_core::Error::Capacity {
+            needed: 9,
+            capacity: 8
+        })
+    ));
+    assert!(t.segments().is_empty() && t.duration() == 0.0);
+}
