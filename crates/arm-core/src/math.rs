@@ -109,7 +109,8 @@ impl Lanes for wide::f64x4 {
     }
     #[inline(always)]
     fn max0(self) -> wide::f64x4 {
-        self.max(wide::f64x4::ZERO)
+        // One instruction: without NaN operands the same as `f64::max`.
+        self.fast_max(wide::f64x4::ZERO)
     }
 }
 

@@ -1150,12 +1150,13 @@ fn torque_peaks(samples: &[Sample], stall: f64) -> TorquePeaks {
     let v = |j: &Joints| f64x4::new([j[0], j[1], j[2], j[3]]);
     let zero = f64x4::ZERO;
     let (mut gravity, mut payload, mut dynamic, mut total) = (zero, zero, zero, zero);
+    // `fast_max` (one instruction; the torques are finite, `plan_into` checks its inputs).
     for s in samples {
         let (tau, load) = (v(&s.tau), v(&s.tau_payload));
-        gravity = gravity.max(v(&s.tau_gravity).abs());
-        payload = payload.max(load.abs());
-        dynamic = dynamic.max(tau.abs());
-        total = total.max((tau - load).abs());
+        gravity = gravity.fast_max(v(&s.tau_gravity).abs());
+        payload = payload.fast_max(load.abs());
+        dynamic = dynamic.fast_max(tau.abs());
+        total = total.fast_max((tau - load).abs());
     }
     let j = |x: f64x4| Joints::from(x.to_array());
     let (gravity, payload, dynamic, total) = (j(gravity), j(payload), j(dynamic), j(total));
