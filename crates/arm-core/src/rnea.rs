@@ -1,6 +1,8 @@
 //! Recursive Newton-Euler inverse dynamics, independent of the Lagrangian code in
-//! [`crate::dynamics`]: velocities and accelerations run out from the base in each link's
-//! own DH frame, forces and moments run back from the tip.
+//! [`crate::dynamics`]: velocities and accelerations run out from the base, forces and
+//! moments run back from the tip. Arms of the closed-form family (as the DTU arm) run the
+//! recursion with every vector in frame 1, the plane of joints 2..4 (no rotation per
+//! link; `crate::planar`); other arms in each link's own DH frame.
 //!
 //! ```
 //! use arm_core::{ArmModel, Joints, rnea::rnea};
