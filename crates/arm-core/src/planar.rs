@@ -708,6 +708,27 @@ mod tests {
         }
     }
 
+    /// A random arm of the family: either base twist (by `n`), random base offsets, joint
+    /// offsets, lengths, centres of mass, full inertia tensors and a tool off the plane.
+    fn random_arm(r: &mut StdRng, n: usize) -> ArmModel {
+        let mut m = ArmModel::dtu();
+        m.dh[0].alpha = if n % 2 == 0 { FRAC_PI_2 } else { -FRAC_PI_2 };
+        m.dh[0].a = r.random_range(-0.05..0.05);
+        m.dh[0].d = r.random_range(0.0..0.1);
+        for row in &mut m.dh {
+            row.theta_offset = r.random_range(-1.0..1.0);
+            row.a = r.random_range(0.02..0.2);
+        }
+        for link in &mut m.links {
+            link.com = Vector3::from_fn(|_, _| r.random_range(-0.05..0.05));
+            let a = nalgebra::Matrix3::from_fn(|_, _| r.random_range(-0.01..0.01));
+            link.inertia = a * a.transpose();
+        }
+        let t = Vector3::from_fn(|_, _| r.random_range(-0.03..0.03));
+        m.tool = Pose::from_parts(Translation3::from(t), Rotation3::identity());
+        m
+    }
+
     /// Four states in SIMD lanes give each state's scalar results bit for bit, and the
     /// fused gravity torques equal [`gravity_in_plane`].
     #[test]
@@ -715,14 +736,7 @@ mod tests {
         use wide::f64x4;
         let mut r = StdRng::seed_from_u64(42);
         for n in 0..100 {
-            let mut m = ArmModel::dtu();
-            m.dh[0].alpha = if n % 2 == 0 { FRAC_PI_2 } else { -FRAC_PI_2 };
-            m.dh[0].a = r.random_range(-0.05..0.05);
-            for link in &mut m.links {
-                link.com = Vector3::from_fn(|_, _| r.random_range(-0.05..0.05));
-                let a = nalgebra::Matrix3::from_fn(|_, _| r.random_range(-0.01..0.01));
-                link.inertia = a * a.transpose();
-            }
+            let m = random_arm(&mut r, n);
             let f = Family::of(&m).unwrap();
             let states: [(PlaneAngles, Motion<f64>); 4] = core::array::from_fn(|_| {
                 let q = Joints::from_fn(|_, _| r.random_range(-3.0..3.0));
@@ -763,16 +777,7 @@ mod tests {
     fn stylus_levers_equal_the_frames_and_the_jacobian() {
         let mut r = StdRng::seed_from_u64(41);
         for n in 0..300 {
-            let mut m = ArmModel::dtu();
-            m.dh[0].alpha = if n % 2 == 0 { FRAC_PI_2 } else { -FRAC_PI_2 };
-            m.dh[0].a = r.random_range(-0.05..0.05);
-            m.dh[0].d = r.random_range(0.0..0.1);
-            for row in &mut m.dh {
-                row.theta_offset = r.random_range(-1.0..1.0);
-                row.a = r.random_range(0.02..0.2);
-            }
-            let t = Vector3::from_fn(|_, _| r.random_range(-0.03..0.03));
-            m.tool = Pose::from_parts(Translation3::from(t), Rotation3::identity());
+            let m = random_arm(&mut r, n);
             let f = Family::of(&m).unwrap();
             let q = Joints::from_fn(|_, _| r.random_range(-3.0..3.0));
             let trig = joint_trig(&m, &q);
