@@ -495,8 +495,13 @@ fn plane_route_points_equal_the_frames_and_the_general_chain() {
             Interpolant::TaskSpline,
             Interpolant::ExactCircle,
         ][n % 4];
-        let cfg = with(interpolant, [5, 9, 21][n % 3]);
+        // Sample counts that leave 0, 1, 2 and 3 points beyond the groups of four lanes.
+        let cfg = PlanConfig {
+            samples: [100, 97, 42, 63][n % 4],
+            ..with(interpolant, [5, 9, 21][n % 3])
+        };
         let p: DefaultPlan = plan(&m, &cfg).unwrap();
+        assert_eq!(p.samples().len(), cfg.samples);
         let weight = m.gravity * (cfg.payload / m.gravity.norm());
         let near = |what: &str, x: &[f64], y: &[f64], rel: f64| {
             let scale = y.iter().fold(1e-300f64, |s, v| s.max(v.abs()));
