@@ -46,11 +46,7 @@ fn processes(c: &mut Criterion) {
 fn recorder(c: &mut Criterion) {
     let dir = out_dir();
     let model = ArmModel::dtu();
-    let s = JointSample {
-        position: Joints::new(0.2, 1.4, -1.6, 0.2),
-        velocity: Joints::zeros(),
-        effort: Joints::zeros(),
-    };
+    let s = JointSample::still(Joints::new(0.2, 1.4, -1.6, 0.2));
     c.bench_function("recorder: 801 cycles + finish", |b| {
         b.iter_batched(
             || {

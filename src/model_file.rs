@@ -69,7 +69,7 @@ struct ModelDoc {
     #[serde(default)]
     joint: Vec<JointDoc>,
     tool: Option<FrameDoc>,
-    camera: Option<CameraDoc>,
+    camera: Option<FrameDoc>,
     #[serde(default)]
     link: Vec<LinkDoc>,
 }
@@ -103,20 +103,10 @@ struct JointDoc {
     max_deg: Option<f64>,
 }
 
+/// `[tool]` and `[camera]`: a frame in frame 4; the camera's also has its optical frame.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FrameDoc {
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    translation_mm: Option<[f64; 3]>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    translation_m: Option<[f64; 3]>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    rotation: Option<[[f64; 3]; 3]>,
-}
-
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CameraDoc {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     translation_mm: Option<[f64; 3]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -400,7 +390,7 @@ impl Checker<'_> {
     }
 
     /// The camera's pose in frame 4 and its optical frame, from `[camera]`.
-    fn camera(&self, camera: Option<CameraDoc>) -> Result<(Pose, Rotation3<f64>), ModelFileError> {
+    fn camera(&self, camera: Option<FrameDoc>) -> Result<(Pose, Rotation3<f64>), ModelFileError> {
         let cam = camera.ok_or_else(|| {
             self.err(
                 "camera",
@@ -465,6 +455,12 @@ pub fn parse_model(text: &str, origin: &str) -> Result<ArmModel, ModelFileError>
         (dh[i], limits[i]) = c.joint(i, j)?;
     }
     let tool = doc.tool.unwrap_or_default();
+    if tool.optical_rotation.is_some() {
+        return Err(c.err(
+            "tool.optical_rotation",
+            "only the camera has an optical frame; move it to [camera] or remove it",
+        ));
+    }
     let tool = Pose::from_parts(
         Translation3::from(c.translation(
             "tool",
@@ -651,8 +647,9 @@ pub fn write_model(model: &ArmModel, name: Option<&str>) -> String {
             translation_mm: tool_mm,
             translation_m: tool_m,
             rotation: rotation_doc(&model.tool.rotation),
+            optical_rotation: None,
         }),
-        camera: Some(CameraDoc {
+        camera: Some(FrameDoc {
             translation_mm: cam_mm,
             translation_m: cam_m,
             rotation: rotation_doc(&model.camera.rotation),
@@ -699,6 +696,13 @@ mod tests {
         }
     }
 
+    /// The field and reason of the refusal of the DTU model's text with `from` put as `to`.
+    fn refusal(from: &str, to: &str) -> (String, String) {
+        let t = dtu_text().replacen(from, to, 1);
+        assert_ne!(t, dtu_text(), "{from:?} is not in the model's text");
+        field_of(parse_model(&t, "t").unwrap_err())
+    }
+
     #[test]
     fn round_trip_is_exact() {
         let m = parse_model(&dtu_text(), "t").unwrap();
@@ -713,34 +717,44 @@ mod tests {
     }
 
     #[test]
-    fn inverted_limits_are_refused() {
-        let t = dtu_text().replacen("min_rad = -2.6", "min_rad = 2.7", 1);
-        let (field, reason) = field_of(parse_model(&t, "t").unwrap_err());
-        assert_eq!(field, "joint[1].min");
-        assert!(reason.contains("swap"), "{reason}");
+    fn wrong_values_are_refused_naming_the_field() {
+        // (from, to, field, words of the reason)
+        for (from, to, field, words) in [
+            ("min_rad = -2.6", "min_rad = 2.7", "joint[1].min", "swap"),
+            ("a_mm = 93.0", "a_mm = 0.093", "joint[2].a_mm", "metres"),
+            (
+                "max_rad = 2.6",
+                "max_rad = 150.0",
+                "joint[1].max_rad",
+                "degrees",
+            ),
+            ("mass_kg = 0.06", "mass_kg = nan", "link[1].mass_kg", ""),
+            (
+                "[0.0, -1.0, 0.0]",
+                "[0.0, -2.0, 0.0]",
+                "camera.optical_rotation",
+                "",
+            ),
+            // lengths every command would refuse
+            ("a_mm = 93.0", "a_mm = -93.0", "joint[2]", "length a"),
+            ("a_mm = 93.0", "a_mm = 0.0", "joint[2]", "length a"),
+            ("a_mm = 93.0", "a_mm = 93000000.0", "joint[2]", ""),
+        ] {
+            let (got, reason) = refusal(from, to);
+            assert_eq!(got, field, "{to}");
+            assert!(reason.contains(words), "{to}: {reason}");
+        }
     }
 
     #[test]
-    fn metres_in_a_mm_key_are_caught() {
-        let t = dtu_text().replacen("a_mm = 93.0", "a_mm = 0.093", 1);
+    fn an_optical_frame_for_the_tool_is_refused() {
+        let t = dtu_text();
+        let at = t.find("[camera]").unwrap();
+        let line = "optical_rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n";
+        let t = format!("{}{line}{}", &t[..at], &t[at..]);
         let (field, reason) = field_of(parse_model(&t, "t").unwrap_err());
-        assert_eq!(field, "joint[2].a_mm");
-        assert!(reason.contains("metres"), "{reason}");
-    }
-
-    #[test]
-    fn degrees_in_a_rad_key_are_caught() {
-        let t = dtu_text().replacen("max_rad = 2.6", "max_rad = 150.0", 1);
-        let (field, reason) = field_of(parse_model(&t, "t").unwrap_err());
-        assert_eq!(field, "joint[1].max_rad");
-        assert!(reason.contains("degrees"), "{reason}");
-    }
-
-    #[test]
-    fn non_finite_is_refused() {
-        let t = dtu_text().replacen("mass_kg = 0.06", "mass_kg = nan", 1);
-        let (field, _) = field_of(parse_model(&t, "t").unwrap_err());
-        assert_eq!(field, "link[1].mass_kg");
+        assert_eq!(field, "tool.optical_rotation");
+        assert!(reason.contains("only the camera"), "{reason}");
     }
 
     #[test]
@@ -748,29 +762,6 @@ mod tests {
         let t = dtu_text().replacen("max_rad = 2.6", "max_deg = 90.0", 1);
         let m = parse_model(&t, "t").unwrap();
         assert!((m.limits[0].max - core::f64::consts::FRAC_PI_2).abs() < 1e-15);
-    }
-
-    #[test]
-    fn non_rotation_is_refused() {
-        let t = dtu_text().replacen("[0.0, -1.0, 0.0]", "[0.0, -2.0, 0.0]", 1);
-        let (field, _) = field_of(parse_model(&t, "t").unwrap_err());
-        assert_eq!(field, "camera.optical_rotation");
-    }
-
-    #[test]
-    fn lengths_every_command_would_refuse_are_refused_here() {
-        for (from, to) in [
-            ("a_mm = 93.0", "a_mm = -93.0"),
-            ("a_mm = 93.0", "a_mm = 0.0"),
-        ] {
-            let t = dtu_text().replacen(from, to, 1);
-            let (field, reason) = field_of(parse_model(&t, "t").unwrap_err());
-            assert_eq!(field, "joint[2]", "{to}");
-            assert!(reason.contains("length a"), "{reason}");
-        }
-        let t = dtu_text().replacen("a_mm = 93.0", "a_mm = 93000000.0", 1);
-        let (field, _) = field_of(parse_model(&t, "t").unwrap_err());
-        assert_eq!(field, "joint[2]");
     }
 
     #[test]

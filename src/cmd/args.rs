@@ -1,11 +1,17 @@
 //! Argument groups shared by several commands, each turned into the plain value the tasks
 //! take (one flattened struct per concern, so that a command adds a group with one line).
 
+use std::io::{BufRead, Write};
 use std::path::PathBuf;
 
+use anyhow::{Result, bail};
+use arm_hw::arm::Calibration;
 use clap::Args;
 
-use crate::tasks::spec::TargetSpec;
+use crate::cmd::hw::ProtocolArg;
+use crate::profile;
+
+use crate::tasks::spec::{Outputs, TargetSpec};
 
 /// Options choosing the arm.
 #[derive(Args, Debug, Clone, Default)]
@@ -48,6 +54,83 @@ impl TargetArgs {
             write_eeprom: self.write_eeprom,
         }
     }
+}
+
+/// How a run goes: on which arm, on which clock, recorded where, watched where.
+#[derive(Args, Debug, Clone, Default)]
+pub struct SessionArgs {
+    /// Run the simulation on its virtual clock as fast as the CPU allows (no progress).
+    #[arg(long)]
+    pub fast: bool,
+    /// Record the run as MCAP (ROS 2 profile) into this file.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// Where to run: the simulated arm by default.
+    #[command(flatten)]
+    pub target: TargetArgs,
+    /// Live views.
+    #[command(flatten)]
+    pub live: crate::cmd::live::LiveArgs,
+}
+
+impl SessionArgs {
+    /// What the run writes and serves, with the figures into `plots`.
+    #[must_use]
+    pub fn outputs(&self, plots: Option<PathBuf>) -> Outputs {
+        Outputs {
+            fast: self.fast,
+            record: self.record.clone(),
+            plots,
+            command_line: command_line(),
+            live: self.live.live.clone(),
+        }
+    }
+}
+
+/// Which arm a bench command works on: a profile, a calibration file, or the course arm of a
+/// protocol.
+#[derive(Args, Debug, Clone)]
+pub struct ProfileArgs {
+    /// The arm's profile (a name under the config directory, or a file).
+    #[arg(long, value_name = "NAME")]
+    pub arm: Option<String>,
+    /// A calibration file instead of a profile.
+    #[arg(long, value_name = "FILE", conflicts_with = "arm")]
+    pub calibration: Option<PathBuf>,
+    /// Protocol, without a profile (1: AX-12A, 2: XL430-W250).
+    #[arg(long, value_enum, default_value = "1")]
+    pub protocol: ProtocolArg,
+}
+
+impl ProfileArgs {
+    /// The profile's (or the file's) calibration; the course arm's of `--protocol` when
+    /// neither is given.
+    ///
+    /// # Errors
+    /// A named profile or file that is missing or invalid.
+    pub fn calibration(&self) -> Result<Calibration> {
+        Ok(
+            match profile::load(self.arm.as_deref(), self.calibration.as_deref())? {
+                Some((_, c)) => c,
+                None => Calibration::course(self.protocol.into()),
+            },
+        )
+    }
+}
+
+/// Ask `prompt` on the terminal; true for y or yes. `when_closed` says what to do instead
+/// when standard input is closed (the error then).
+///
+/// # Errors
+/// Standard input closed or unreadable.
+pub fn ask(prompt: &str, when_closed: &str) -> Result<bool> {
+    eprint!("{prompt} [y/N] ");
+    std::io::stderr().flush()?;
+    let mut line = String::new();
+    if std::io::stdin().lock().read_line(&mut line)? == 0 {
+        bail!("standard input closed: {when_closed}");
+    }
+    Ok(matches!(line.trim(), "y" | "Y" | "yes"))
 }
 
 /// The command line as one string, for the recording's metadata.

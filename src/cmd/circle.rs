@@ -6,7 +6,7 @@ use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 
-use crate::cmd::args::{TargetArgs, command_line};
+use crate::cmd::args::SessionArgs;
 use crate::tasks::circle::{CircleReport, circle_report};
 use crate::tasks::plan::{PlanReport, plan_circle, plan_model, print_plan_report};
 use crate::tasks::run_circle::{RunSummary, check_interrupted, plots_and_run, print_summary};
@@ -117,21 +117,12 @@ pub struct RunArgs {
     /// Plan and print only; do not run the trajectory on an arm.
     #[arg(long)]
     pub no_run: bool,
-    /// Run the simulation on its virtual clock as fast as the CPU allows (no progress).
-    #[arg(long)]
-    pub fast: bool,
-    /// Record the run as MCAP (ROS 2 profile) into this file.
-    #[arg(long, value_name = "FILE.mcap")]
-    pub record: Option<PathBuf>,
     /// Write the figures of problems 6-10 (PNG and SVG) into this folder.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
-    /// Where to run: the simulated arm by default.
+    /// The arm, the clock, the recording, the live views.
     #[command(flatten)]
-    pub target: TargetArgs,
-    /// Live views.
-    #[command(flatten)]
-    pub live: crate::cmd::live::LiveArgs,
+    pub session: SessionArgs,
 }
 
 /// Arguments of `arm-cli circle`.
@@ -208,13 +199,7 @@ impl CircleArgs {
     }
 
     fn outputs(&self) -> Outputs {
-        Outputs {
-            fast: self.run.fast,
-            record: self.run.record.clone(),
-            plots: self.run.plots.clone(),
-            command_line: command_line(),
-            live: self.run.live.live.clone(),
-        }
+        self.run.session.outputs(self.run.plots.clone())
     }
 }
 
@@ -244,7 +229,7 @@ pub fn run(args: &CircleArgs) -> Result<()> {
     let model = pm.model;
     let report = circle_report(&model, &*plan_circle(&model, task.plan())?);
     let dynamics = crate::tasks::plan::plan_report(&pm, &task)?;
-    let spec = args.run.target.spec();
+    let spec = args.run.session.target.spec();
     let out = args.outputs();
     let run = !args.run.no_run;
     if args.json {

@@ -1,7 +1,6 @@
 //! `arm-cli doctor` (why does my arm not work) and `arm-cli clear-alarms` (clear latched
 //! servo alarms).
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -12,8 +11,8 @@ use arm_hw::doctor::{self, Finding, Severity};
 use arm_hw::sim::ServoBus;
 use arm_hw::transport::SerialTransport;
 
-use crate::cmd::hw::{HabitArgs, ProtocolArg};
-use crate::profile;
+use crate::cmd::args::ProfileArgs;
+use crate::cmd::hw::HabitArgs;
 
 /// Where the arm is, for doctor and recover.
 #[derive(clap::Args, Debug, Clone)]
@@ -24,15 +23,9 @@ pub struct ArmArgs {
     /// The simulated course arm in-process.
     #[arg(long)]
     pub sim: bool,
-    /// The arm's profile (a name under the config directory, or a file).
-    #[arg(long, value_name = "NAME")]
-    pub arm: Option<String>,
-    /// A calibration file instead of a profile.
-    #[arg(long, value_name = "FILE", conflicts_with = "arm")]
-    pub calibration: Option<PathBuf>,
-    /// Protocol, without a profile (1: AX-12A, 2: XL430-W250).
-    #[arg(long, value_enum, default_value = "1")]
-    pub protocol: ProtocolArg,
+    /// The arm: a profile, a calibration file, or the protocol of the course arm.
+    #[command(flatten)]
+    pub profile: ProfileArgs,
     /// With --sim: the simulated servos' habits.
     #[command(flatten)]
     pub habits: HabitArgs,
@@ -87,22 +80,13 @@ fn open(
     Ok((Box::new(t), port, lt))
 }
 
-fn calibration(args: &ArmArgs) -> Result<Calibration> {
-    Ok(
-        match profile::load(args.arm.as_deref(), args.calibration.as_deref())? {
-            Some((_, c)) => c,
-            None => Calibration::course(args.protocol.into()),
-        },
-    )
-}
-
 /// Run `arm-cli doctor`: print every finding with its fix; fail if any is a problem.
 ///
 /// # Errors
 /// The port cannot be opened; problems were found.
 pub fn run(args: &DoctorArgs) -> Result<()> {
     let t0 = Instant::now();
-    let cal = calibration(&args.arm)?;
+    let cal = args.arm.profile.calibration()?;
     let mut findings = Vec::new();
     let (t, name, latency_timer_ms) = open(&args.arm, &cal, &mut findings)?;
     println!(
@@ -164,7 +148,7 @@ pub struct RecoverArgs {
 /// # Errors
 /// The arm cannot be reached.
 pub fn recover(args: &RecoverArgs) -> Result<()> {
-    let cal = calibration(&args.arm)?;
+    let cal = args.arm.profile.calibration()?;
     let (t, name, _) = open(&args.arm, &cal, &mut Vec::new())?;
     let mut bus = Bus::new(t, cal.protocol);
     let done = arm_hw::health::recover(&mut bus, &cal).with_context(|| {

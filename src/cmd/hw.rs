@@ -297,15 +297,9 @@ pub struct CheckArgs {
     /// With --sim: flip this joint's direction in the calibration (a wrong calibration).
     #[arg(long, requires = "sim", value_parser = clap::value_parser!(u8).range(1..=4))]
     pub flip_joint: Option<u8>,
-    /// The arm's profile (a name under the config directory, or a file).
-    #[arg(long, value_name = "NAME")]
-    pub arm: Option<String>,
-    /// The calibration file to check.
-    #[arg(long, conflicts_with = "arm")]
-    pub calibration: Option<PathBuf>,
-    /// Protocol, without a calibration.
-    #[arg(long, value_enum, default_value = "1")]
-    pub protocol: ProtocolArg,
+    /// The arm to check: a profile, a calibration file, or the protocol of the course arm.
+    #[command(flatten)]
+    pub profile: crate::cmd::args::ProfileArgs,
     /// How far each joint moves, deg.
     #[arg(long, default_value_t = 8.0)]
     pub degrees: f64,
@@ -716,20 +710,11 @@ pub fn sweep_row(cal: &Calibration, now: &[i32; 4], lo: &[i32; 4], hi: &[i32; 4]
 }
 
 fn ask_yes(prompt: &str) -> Result<bool> {
-    eprint!("{prompt} [y/N] ");
-    std::io::stderr().flush()?;
-    let mut line = String::new();
-    if std::io::stdin().lock().read_line(&mut line)? == 0 {
-        bail!("standard input closed: run `calibrate check` in a terminal (or use --sim)");
-    }
-    Ok(matches!(line.trim(), "y" | "Y" | "yes"))
+    crate::cmd::args::ask(prompt, "run `calibrate check` in a terminal (or use --sim)")
 }
 
 fn check_calibration(args: &CheckArgs) -> Result<Calibration> {
-    let mut cal = match crate::profile::load(args.arm.as_deref(), args.calibration.as_deref())? {
-        Some((_, c)) => c,
-        None => Calibration::course(args.protocol.into()),
-    };
+    let mut cal = args.profile.calibration()?;
     if let Some(j) = args.flip_joint {
         let c = &mut cal.joints[usize::from(j) - 1];
         c.direction = -c.direction;

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
-use arm_core::{ArmModel, Joints};
+use arm_core::ArmModel;
 use arm_hw::sim::ServoBus;
 use clap::Args;
 
@@ -81,11 +81,7 @@ pub fn bus_watcher(live: &LiveArgs) -> Result<Option<impl FnMut(&ServoBus)>> {
         }
         last = bus.time();
         if let Some(q) = bus.joint_angles() {
-            let s = JointSample {
-                position: q,
-                velocity: Joints::zeros(),
-                effort: Joints::zeros(),
-            };
+            let s = JointSample::still(q);
             // Without a file, recording can only fail to encode, which these messages do not.
             let _ = rec.record_measured(now_ns(), &s);
         }

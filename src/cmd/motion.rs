@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::Args;
 
-use crate::cmd::args::{TargetArgs, command_line};
+use crate::cmd::args::SessionArgs;
 use crate::model_file;
 use crate::tasks::motion::{MoveReport, run_move};
-use crate::tasks::spec::{MoveGoal, MoveTask, Outputs};
+use crate::tasks::spec::{MoveGoal, MoveTask};
 
 /// Options shared by the moves.
 #[derive(Args, Debug, Clone)]
@@ -23,18 +23,9 @@ pub struct MoveCommon {
     /// ends further off fails, naming the joint [default: 0.01].
     #[arg(long, value_name = "RAD")]
     pub tolerance_rad: Option<f64>,
-    /// Run the simulation on its virtual clock, as fast as possible.
-    #[arg(long)]
-    pub fast: bool,
-    /// Record the move as MCAP.
-    #[arg(long, value_name = "FILE.mcap")]
-    pub record: Option<PathBuf>,
-    /// Where to run.
+    /// The arm, the clock, the recording, the live views.
     #[command(flatten)]
-    pub target: TargetArgs,
-    /// Live views.
-    #[command(flatten)]
-    pub live: crate::cmd::live::LiveArgs,
+    pub session: SessionArgs,
 }
 
 /// Arguments of `arm-cli move`.
@@ -84,14 +75,8 @@ impl MoveCommon {
     fn run(&self, goal: MoveGoal) -> Result<()> {
         let task = self.task(goal)?;
         let model = model_file::load_model(self.model.as_deref())?;
-        let out = Outputs {
-            fast: self.fast,
-            record: self.record.clone(),
-            plots: None,
-            command_line: command_line(),
-            live: self.live.live.clone(),
-        };
-        let r = run_move(&model, &task, &self.target.spec(), &out)?;
+        let out = self.session.outputs(None);
+        let r = run_move(&model, &task, &self.session.target.spec(), &out)?;
         print_move(&r);
         Ok(())
     }

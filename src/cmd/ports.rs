@@ -1,14 +1,11 @@
 //! `arm-cli ports`: the serial adapters, which of them has the arm, the FTDI latency
 //! timer and a udev rule; and `--port auto` / `ARM_PORT` for every command.
 
-use std::path::PathBuf;
-
 use anyhow::{Result, bail};
 use arm_hw::arm::Calibration;
 use arm_hw::ports::{self, PortInfo};
 
-use crate::cmd::hw::ProtocolArg;
-use crate::profile;
+use crate::cmd::args::ProfileArgs;
 
 /// The environment variable naming the default port.
 pub const PORT_ENV: &str = "ARM_PORT";
@@ -16,15 +13,9 @@ pub const PORT_ENV: &str = "ARM_PORT";
 /// `arm-cli ports`.
 #[derive(clap::Args, Debug)]
 pub struct PortsArgs {
-    /// The arm's profile (its IDs, baud rate and protocol are what is looked for).
-    #[arg(long, value_name = "NAME")]
-    pub arm: Option<String>,
-    /// A calibration file instead of a profile.
-    #[arg(long, value_name = "FILE", conflicts_with = "arm")]
-    pub calibration: Option<PathBuf>,
-    /// Protocol, without a profile.
-    #[arg(long, value_enum, default_value = "1")]
-    pub protocol: ProtocolArg,
+    /// The arm: a profile, a calibration file, or the protocol of the course arm.
+    #[command(flatten)]
+    pub profile: ProfileArgs,
     /// Set the latency timer of FTDI adapters to 1 ms (needs write access to sysfs).
     #[arg(long)]
     pub fix_latency: bool,
@@ -37,17 +28,6 @@ pub struct PortsArgs {
     /// The stable name the rule gives the adapter (/dev/NAME).
     #[arg(long, default_value = "arm")]
     pub link: String,
-}
-
-fn profile_of(
-    arm: Option<&str>,
-    file: Option<&std::path::Path>,
-    p: ProtocolArg,
-) -> Result<Calibration> {
-    Ok(match profile::load(arm, file)? {
-        Some((_, c)) => c,
-        None => Calibration::course(p.into()),
-    })
 }
 
 /// The adapters that answer with `cal`'s servo IDs, with the IDs that answered.
@@ -120,11 +100,7 @@ fn usb(p: &PortInfo) -> String {
 /// # Errors
 /// An invalid profile; the udev rule cannot be installed.
 pub fn run(args: &PortsArgs) -> Result<()> {
-    let cal = profile_of(
-        args.arm.as_deref(),
-        args.calibration.as_deref(),
-        args.protocol,
-    )?;
+    let cal = args.profile.calibration()?;
     let all = with_arm(&cal);
     if all.is_empty() {
         println!(

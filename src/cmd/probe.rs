@@ -5,10 +5,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::cmd::args::{TargetArgs, command_line};
+use crate::cmd::args::SessionArgs;
 use crate::model_file;
 use crate::tasks::probe::{CameraSource, ProbeReport, ProbeTask, probe};
-use crate::tasks::spec::Outputs;
 
 /// Arguments of `arm-cli probe`.
 #[derive(Args, Debug)]
@@ -23,12 +22,6 @@ pub struct ProbeArgs {
     /// Number of candies in the scene [default: 20].
     #[arg(long)]
     pub candies: Option<usize>,
-    /// Run the simulation on its virtual clock, as fast as possible.
-    #[arg(long)]
-    pub fast: bool,
-    /// Record the run as MCAP (joints, tf, tip, camera images and detections).
-    #[arg(long, value_name = "FILE.mcap")]
-    pub record: Option<PathBuf>,
     /// Write the camera images with detections and a map of the touches here.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
@@ -47,12 +40,10 @@ pub struct ProbeArgs {
     /// values of spec/ARM.md otherwise.
     #[arg(long, value_name = "FILE")]
     pub intrinsics: Option<PathBuf>,
-    /// Where to run.
+    /// The arm, the clock, the recording (with the camera images and detections), the
+    /// live views.
     #[command(flatten)]
-    pub target: TargetArgs,
-    /// Live views.
-    #[command(flatten)]
-    pub live: crate::cmd::live::LiveArgs,
+    pub session: SessionArgs,
 }
 
 impl ProbeArgs {
@@ -98,18 +89,12 @@ pub fn run(args: &ProbeArgs) -> Result<()> {
         None => None,
     };
     let model = model_file::load_model(args.model.as_deref())?;
-    let out = Outputs {
-        fast: args.fast,
-        record: args.record.clone(),
-        plots: args.plots.clone(),
-        command_line: command_line(),
-        live: args.live.live.clone(),
-    };
+    let out = args.session.outputs(args.plots.clone());
     let camera = capture.as_mut().map(|capture| CameraSource {
         capture,
         intrinsics,
     });
-    let report = probe(&model, &task, &args.target.spec(), &out, camera)?;
+    let report = probe(&model, &task, &args.session.target.spec(), &out, camera)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

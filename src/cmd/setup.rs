@@ -1,16 +1,14 @@
 //! `arm-cli setup`: bring factory-fresh (or unknown) servos into the arm, one at a time.
 
-use std::io::{BufRead, Write};
-use std::path::PathBuf;
-
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use arm_hw::Transport;
 use arm_hw::arm::Calibration;
 use arm_hw::setup::{self, Outcome, Question, ServoInfo};
 use arm_hw::sim::ServoBus;
 use arm_hw::transport::SerialTransport;
 
-use crate::cmd::hw::{HabitArgs, ProtocolArg};
+use crate::cmd::args::{ProfileArgs, ask};
+use crate::cmd::hw::HabitArgs;
 use crate::profile;
 
 /// `arm-cli setup`.
@@ -22,15 +20,9 @@ pub struct SetupArgs {
     /// Set up simulated factory-fresh servos in-process (the tool plugs each in itself).
     #[arg(long)]
     pub sim: bool,
-    /// The arm's profile (name under the config directory, or a file); made if missing.
-    #[arg(long, value_name = "NAME")]
-    pub arm: Option<String>,
-    /// A calibration file instead of a profile.
-    #[arg(long, value_name = "FILE", conflicts_with = "arm")]
-    pub calibration: Option<PathBuf>,
-    /// Protocol, without a profile (1: AX-12A, 2: XL430-W250).
-    #[arg(long, value_enum, default_value = "1")]
-    pub protocol: ProtocolArg,
+    /// The arm: a profile, a calibration file, or the protocol of the course arm.
+    #[command(flatten)]
+    pub profile: ProfileArgs,
     /// Set up only this joint's servo (1-4); default: all four in turn.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=4))]
     pub joint: Option<u8>,
@@ -49,16 +41,6 @@ pub struct SetupArgs {
     /// With --sim: the simulated servos' habits.
     #[command(flatten)]
     pub habits: HabitArgs,
-}
-
-fn ask_user(prompt: &str) -> Result<bool> {
-    eprint!("{prompt} [y/N] ");
-    std::io::stderr().flush()?;
-    let mut line = String::new();
-    if std::io::stdin().lock().read_line(&mut line)? == 0 {
-        bail!("standard input closed: answer with --yes or --dry-run");
-    }
-    Ok(matches!(line.trim(), "y" | "Y" | "yes"))
 }
 
 fn describe(i: &ServoInfo) -> String {
@@ -107,7 +89,7 @@ fn one<T: Transport>(t: T, cal: &Calibration, j: usize, args: &SetupArgs) -> Res
         } else if args.dry_run {
             false
         } else {
-            match ask_user(&prompt) {
+            match ask(&prompt, "answer with --yes or --dry-run") {
                 Ok(y) => y,
                 Err(e) => {
                     failed.get_or_insert(e);
@@ -150,14 +132,17 @@ fn one<T: Transport>(t: T, cal: &Calibration, j: usize, args: &SetupArgs) -> Res
 /// # Errors
 /// No servo, several servos, a port that cannot be opened, a closed stdin.
 pub fn run(args: &SetupArgs) -> Result<()> {
-    let loaded = profile::load(args.arm.as_deref(), args.calibration.as_deref());
-    let cal = match (loaded, &args.arm) {
+    let loaded = profile::load(
+        args.profile.arm.as_deref(),
+        args.profile.calibration.as_deref(),
+    );
+    let cal = match (loaded, &args.profile.arm) {
         (Ok(Some((_, c))), _) => c,
-        (Ok(None), _) => Calibration::course(args.protocol.into()),
+        (Ok(None), _) => Calibration::course(args.profile.protocol.into()),
         // A new arm: its profile starts from the defaults.
         (Err(_), Some(name)) if !profile::path(name)?.exists() => {
             let p = profile::path(name)?;
-            let mut c = Calibration::course(args.protocol.into());
+            let mut c = Calibration::course(args.profile.protocol.into());
             c.port = args.port.clone().filter(|p| p != "auto");
             profile::save(&p, &c)?;
             println!("made the arm profile {} ({name})", p.display());

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -208,15 +209,25 @@ fn draw_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     }
 }
 
-fn draw_series<'a, DB: DrawingBackend + 'a, X, Y>(
+/// The axes with their labels, then the figure's series and their legend.
+fn draw_axes_and_series<'a, DB: DrawingBackend + 'a, X, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
     fig: &Figure,
     path: &Path,
 ) -> Result<(), PlotError>
 where
-    X: plotters::coord::ranged1d::Ranged<ValueType = f64>,
-    Y: plotters::coord::ranged1d::Ranged<ValueType = f64>,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
+    chart
+        .configure_mesh()
+        .x_desc(&fig.x_label)
+        .y_desc(&fig.y_label)
+        .label_style((FAMILY, 15))
+        .axis_desc_style((FAMILY, 18))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(|e| draw_err(path, e))?;
     // Reference lines last, so they stay visible over the data.
     let order = fig
         .series
@@ -281,30 +292,12 @@ fn draw_on<DB: DrawingBackend>(
         let mut chart = builder
             .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
             .map_err(|e| draw_err(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc(&fig.x_label)
-            .y_desc(&fig.y_label)
-            .label_style((FAMILY, 15))
-            .axis_desc_style((FAMILY, 18))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(|e| draw_err(path, e))?;
-        draw_series(&mut chart, fig, path)?;
+        draw_axes_and_series(&mut chart, fig, path)?;
     } else {
         let mut chart = builder
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| draw_err(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc(&fig.x_label)
-            .y_desc(&fig.y_label)
-            .label_style((FAMILY, 15))
-            .axis_desc_style((FAMILY, 18))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(|e| draw_err(path, e))?;
-        draw_series(&mut chart, fig, path)?;
+        draw_axes_and_series(&mut chart, fig, path)?;
     }
     root.present().map_err(|e| draw_err(path, e))
 }

@@ -175,6 +175,17 @@ pub struct JointSample {
     pub effort: Joints,
 }
 
+impl JointSample {
+    /// The arm standing still at `position`: no rate, no torque.
+    pub fn still(position: Joints) -> Self {
+        Self {
+            position,
+            velocity: Joints::zeros(),
+            effort: Joints::zeros(),
+        }
+    }
+}
+
 /// Counts of what was written.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RecordSummary {
@@ -215,6 +226,23 @@ fn transform(p: &Pose) -> Transform {
         translation: vec3(&p.translation.vector),
         rotation: quat(p),
     }
+}
+
+/// The frames as one `tf2_msgs/TFMessage` stamped `stamp_ns`.
+fn tf_message(frames: &[urdf::FrameLink], stamp_ns: u64) -> TfMessage {
+    let stamp = Time::from_nanos(stamp_ns);
+    let transforms = frames
+        .iter()
+        .map(|f| TransformStamped {
+            header: Header {
+                stamp,
+                frame_id: f.parent.to_owned(),
+            },
+            child_frame_id: f.child.to_owned(),
+            transform: transform(&f.transform),
+        })
+        .collect();
+    TfMessage { transforms }
 }
 
 /// An open MCAP recording.
@@ -309,19 +337,8 @@ impl Recorder {
             start_ns,
             &StringMsg { data: urdf_text },
         )?;
-        let stamp = Time::from_nanos(start_ns);
-        let transforms = urdf::static_frames(model)
-            .iter()
-            .map(|f| TransformStamped {
-                header: Header {
-                    stamp,
-                    frame_id: f.parent.to_owned(),
-                },
-                child_frame_id: f.child.to_owned(),
-                transform: transform(&f.transform),
-            })
-            .collect();
-        rec.publish(topics::TF_STATIC, start_ns, &TfMessage { transforms })?;
+        let tf = tf_message(&urdf::static_frames(model), start_ns);
+        rec.publish(topics::TF_STATIC, start_ns, &tf)?;
         Ok(rec)
     }
 
@@ -469,11 +486,8 @@ impl Recorder {
         commanded: &JointSample,
         measured: &JointSample,
     ) -> Result<(), RecordError> {
-        self.publish(
-            topics::JOINT_COMMANDS,
-            stamp_ns,
-            &Self::joint_state(stamp_ns, commanded),
-        )?;
+        let js = Self::joint_state(stamp_ns, commanded);
+        self.publish(topics::JOINT_COMMANDS, stamp_ns, &js)?;
         self.record_measured(stamp_ns, measured)
     }
 
@@ -484,31 +498,20 @@ impl Recorder {
         stamp_ns: u64,
         measured: &JointSample,
     ) -> Result<(), RecordError> {
-        self.publish(
-            topics::JOINT_STATES,
+        let js = Self::joint_state(stamp_ns, measured);
+        self.publish(topics::JOINT_STATES, stamp_ns, &js)?;
+        let tf = tf_message(
+            &urdf::joint_frames(&self.model, &measured.position),
             stamp_ns,
-            &Self::joint_state(stamp_ns, measured),
-        )?;
-        let stamp = Time::from_nanos(stamp_ns);
-        let transforms = urdf::joint_frames(&self.model, &measured.position)
-            .iter()
-            .map(|f| TransformStamped {
-                header: Header {
-                    stamp,
-                    frame_id: f.parent.to_owned(),
-                },
-                child_frame_id: f.child.to_owned(),
-                transform: transform(&f.transform),
-            })
-            .collect();
-        self.publish(topics::TF, stamp_ns, &TfMessage { transforms })?;
+        );
+        self.publish(topics::TF, stamp_ns, &tf)?;
         let tip = arm_core::forward(&self.model, &measured.position).stylus(&self.model);
         self.publish(
             topics::TIP_POSE,
             stamp_ns,
             &PoseStamped {
                 header: Header {
-                    stamp,
+                    stamp: Time::from_nanos(stamp_ns),
                     frame_id: urdf::BASE_LINK.to_owned(),
                 },
                 pose: PoseMsg {
@@ -590,6 +593,24 @@ impl Recorder {
     }
 }
 
+/// A recording of the DTU arm standing still at `q`, one control cycle at each stamp,
+/// still open (for tests).
+#[cfg(test)]
+pub(crate) fn still_recording(
+    path: &Path,
+    flush_ns: u64,
+    stamps: impl IntoIterator<Item = u64>,
+    q: Joints,
+) -> Recorder {
+    let model = ArmModel::dtu();
+    let mut rec = Recorder::create(path, &model, &RunInfo::default(), flush_ns).unwrap();
+    let s = JointSample::still(q);
+    for k in stamps {
+        rec.record_cycle(k, &s, &s).unwrap();
+    }
+    rec
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -599,16 +620,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("arm-record-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.mcap");
-        let model = ArmModel::dtu();
-        let mut rec = Recorder::create(&path, &model, &RunInfo::default(), 1_000).unwrap();
-        let s = JointSample {
-            position: Joints::new(0.1, 1.2, -0.3, 0.4),
-            velocity: Joints::zeros(),
-            effort: Joints::zeros(),
-        };
-        for k in 0..10u64 {
-            rec.record_cycle(2_000 + k, &s, &s).unwrap();
-        }
+        let q = Joints::new(0.1, 1.2, -0.3, 0.4);
+        let rec = still_recording(&path, 1_000, (0..10).map(|k| 2_000 + k), q);
         let summary = rec.finish().unwrap();
         assert_eq!(summary.messages["/joint_states"], 10);
         let bytes = std::fs::read(&path).unwrap();
@@ -618,7 +631,7 @@ mod tests {
             assert_eq!(m.log_time, m.publish_time);
             if m.channel.topic == topics::TIP_POSE {
                 let p: PoseStamped = cdr::deserialize(&m.data).unwrap();
-                let want = arm_core::forward(&model, &s.position).stylus(&model);
+                let want = arm_core::forward(&ArmModel::dtu(), &q).stylus(&ArmModel::dtu());
                 assert!((p.pose.position.x - want.translation.vector.x).abs() < 1e-15);
                 let stamp = u64::try_from(p.header.stamp.sec).unwrap() * 1_000_000_000
                     + u64::from(p.header.stamp.nanosec);

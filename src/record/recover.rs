@@ -288,8 +288,8 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, RecoverError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::{JointSample, Recorder, RunInfo, topics};
-    use arm_core::{ArmModel, Joints};
+    use crate::record::{still_recording, topics};
+    use arm_core::Joints;
     use rand::{Rng, SeedableRng};
 
     const CYCLE_NS: u64 = 10_000_000;
@@ -298,16 +298,8 @@ mod tests {
     /// `kill -9` does; the file's bytes and the last stamp the run had recorded.
     fn killed_recording(dir: &Path, cycles: u64) -> (Vec<u8>, u64) {
         let path = dir.join(format!("killed-{cycles}.mcap"));
-        let model = ArmModel::dtu();
-        let mut rec = Recorder::create(&path, &model, &RunInfo::default(), 0).unwrap();
-        let s = JointSample {
-            position: Joints::new(0.1, 1.2, -0.3, 0.4),
-            velocity: Joints::zeros(),
-            effort: Joints::zeros(),
-        };
-        for k in 0..cycles {
-            rec.record_cycle(k * CYCLE_NS, &s, &s).unwrap();
-        }
+        let q = Joints::new(0.1, 1.2, -0.3, 0.4);
+        let rec = still_recording(&path, 0, (0..cycles).map(|k| k * CYCLE_NS), q);
         // No finish, no drop: what the process had handed to the OS is all there is.
         std::mem::forget(rec);
         (std::fs::read(&path).unwrap(), (cycles - 1) * CYCLE_NS)
@@ -373,16 +365,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("arm-recover-cut-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("whole.mcap");
-        let model = ArmModel::dtu();
-        let mut rec = Recorder::create(&path, &model, &RunInfo::default(), 0).unwrap();
-        let s = JointSample {
-            position: Joints::zeros(),
-            velocity: Joints::zeros(),
-            effort: Joints::zeros(),
-        };
-        for k in 0..300 {
-            rec.record_cycle(k * CYCLE_NS, &s, &s).unwrap();
-        }
+        let rec = still_recording(&path, 0, (0..300).map(|k| k * CYCLE_NS), Joints::zeros());
         let written = rec.finish().unwrap();
         let bytes = std::fs::read(&path).unwrap();
         let (whole, fixed) = recover_bytes(&bytes);

@@ -222,11 +222,7 @@ impl<'a> Driver<'a> {
     /// As [`Driver::follow`], and Ctrl-C.
     pub fn hold(&mut self, q: &Joints, seconds: f64) -> Result<JointSample> {
         let n = (seconds * CONTROL_RATE_HZ).ceil().max(1.0) as usize;
-        let cmd = JointSample {
-            position: *q,
-            velocity: Joints::zeros(),
-            effort: Joints::zeros(),
-        };
+        let cmd = JointSample::still(*q);
         let mut opts = self.options(n);
         // A sag correction steps the goal by up to a few tenths of a radian.
         opts.max_start_distance = 0.5;

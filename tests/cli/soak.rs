@@ -242,11 +242,7 @@ impl Soak {
         let out = correct_sag(&model, want, 2, |g| {
             let goal = g + self.correction;
             let m = self.hold(&goal, 0.3).unwrap_or(goal) - self.correction;
-            Ok(arm::record::JointSample {
-                position: m,
-                velocity: Joints::zeros(),
-                effort: Joints::zeros(),
-            })
+            Ok(arm::record::JointSample::still(m))
         });
         match out {
             Ok((g, m)) => (g, m.position),
