@@ -14,13 +14,14 @@ use arm_hw::transport::SerialTransport;
 use crate::cmd::args::ProfileArgs;
 use crate::cmd::hw::HabitArgs;
 
-/// Where the arm is, for doctor and recover.
+/// Where the arm is, for doctor, clear-alarms and setup.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ArmArgs {
     /// Serial port (`auto`: the adapter that answers; default: $ARM_PORT, then the profile's).
     #[arg(long, conflicts_with = "sim")]
     pub port: Option<String>,
-    /// The simulated course arm in-process.
+    /// The simulated course arm in-process (for setup: factory-fresh servos, which the tool
+    /// plugs in one at a time itself).
     #[arg(long)]
     pub sim: bool,
     /// The arm: a profile, a calibration file, or the protocol of the course arm.

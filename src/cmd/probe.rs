@@ -131,20 +131,15 @@ pub fn print_report(r: &ProbeReport) {
             println!("{:>3} skipped: {why}", i + 1);
             continue;
         }
+        let [x, y, pitch, nearest, horizontal, error] = t.cells();
+        let hit = match (r.ground_truth, t.hit) {
+            (false, _) => "-",
+            (true, true) => "yes",
+            (true, false) => "NO",
+        };
         println!(
-            "{:>3} {:>9.1} {:>9.1} {:>8.0}° {:>8} {:>10.2} {:>9.2} {:>6}",
-            i + 1,
-            t.target[0] * 1000.0,
-            t.target[1] * 1000.0,
-            t.pitch.to_degrees(),
-            t.nearest.as_ref().map_or("-", |(_, c)| c.as_str()),
-            t.horizontal_error_mm,
-            t.error_mm,
-            match (r.ground_truth, t.hit) {
-                (false, _) => "-",
-                (true, true) => "yes",
-                (true, false) => "NO",
-            }
+            "{:>3} {x:>9} {y:>9} {pitch:>8}° {nearest:>8} {horizontal:>10} {error:>9} {hit:>6}",
+            i + 1
         );
     }
     if !r.ground_truth {

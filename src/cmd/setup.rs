@@ -7,22 +7,16 @@ use arm_hw::setup::{self, Outcome, Question, ServoInfo};
 use arm_hw::sim::ServoBus;
 use arm_hw::transport::SerialTransport;
 
-use crate::cmd::args::{ProfileArgs, ask};
-use crate::cmd::hw::HabitArgs;
+use crate::cmd::args::ask;
+use crate::cmd::doctor::ArmArgs;
 use crate::profile;
 
 /// `arm-cli setup`.
 #[derive(clap::Args, Debug)]
 pub struct SetupArgs {
-    /// Serial port (`auto`: the adapter that answers; default: $ARM_PORT).
-    #[arg(long, conflicts_with = "sim")]
-    pub port: Option<String>,
-    /// Set up simulated factory-fresh servos in-process (the tool plugs each in itself).
-    #[arg(long)]
-    pub sim: bool,
-    /// The arm: a profile, a calibration file, or the protocol of the course arm.
+    /// The arm: its port or the simulator, its profile (made if missing).
     #[command(flatten)]
-    pub profile: ProfileArgs,
+    pub arm: ArmArgs,
     /// Set up only this joint's servo (1-4); default: all four in turn.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=4))]
     pub joint: Option<u8>,
@@ -38,9 +32,6 @@ pub struct SetupArgs {
     /// Do not move the servo to its centre at the end.
     #[arg(long)]
     pub no_centre: bool,
-    /// With --sim: the simulated servos' habits.
-    #[command(flatten)]
-    pub habits: HabitArgs,
 }
 
 fn describe(i: &ServoInfo) -> String {
@@ -133,17 +124,17 @@ fn one<T: Transport>(t: T, cal: &Calibration, j: usize, args: &SetupArgs) -> Res
 /// No servo, several servos, a port that cannot be opened, a closed stdin.
 pub fn run(args: &SetupArgs) -> Result<()> {
     let loaded = profile::load(
-        args.profile.arm.as_deref(),
-        args.profile.calibration.as_deref(),
+        args.arm.profile.arm.as_deref(),
+        args.arm.profile.calibration.as_deref(),
     );
-    let cal = match (loaded, &args.profile.arm) {
+    let cal = match (loaded, &args.arm.profile.arm) {
         (Ok(Some((_, c))), _) => c,
-        (Ok(None), _) => Calibration::course(args.profile.protocol.into()),
+        (Ok(None), _) => Calibration::course(args.arm.profile.protocol.into()),
         // A new arm: its profile starts from the defaults.
         (Err(_), Some(name)) if !profile::path(name)?.exists() => {
             let p = profile::path(name)?;
-            let mut c = Calibration::course(args.profile.protocol.into());
-            c.port = args.port.clone().filter(|p| p != "auto");
+            let mut c = Calibration::course(args.arm.profile.protocol.into());
+            c.port = args.arm.port.clone().filter(|p| p != "auto");
             profile::save(&p, &c)?;
             println!("made the arm profile {} ({name})", p.display());
             c
@@ -155,9 +146,9 @@ pub fn run(args: &SetupArgs) -> Result<()> {
         None => (0..4).collect(),
     };
     let mut total = 0;
-    if args.sim {
+    if args.arm.sim {
         let model = cal.joints[0].model;
-        let mut habits = args.habits.clone();
+        let mut habits = args.arm.habits.clone();
         habits.factory_fresh.get_or_insert(4);
         let mut t = habits.transport(cal.protocol, ServoBus::new(model.protocol()), 1_000_000)?;
         for &j in &joints {
@@ -168,7 +159,7 @@ pub fn run(args: &SetupArgs) -> Result<()> {
             total += out.written.len();
         }
     } else {
-        let port = crate::cmd::ports::resolve(args.port.as_deref(), &cal)?.context(
+        let port = crate::cmd::ports::resolve(args.arm.port.as_deref(), &cal)?.context(
             "say where the servo is: --port DEV (or `auto`, or set ARM_PORT), or --sim for simulated servos",
         )?;
         let mut t = SerialTransport::open(&port, 1_000_000)?;

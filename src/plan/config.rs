@@ -95,45 +95,57 @@ impl PlanConfig {
             ],
             "plan settings",
         )?;
-        let bad = |what, reason| Err(Error::InvalidInput { what, reason });
-        if self.configurations < 2 {
-            return bad("number of configurations", "at least 2 are needed");
-        }
-        if self.knots < 2 {
-            return bad(
-                "number of knots",
-                "at least 2 are needed (first and last point)",
-            );
-        }
         if self.knots > MAX_KNOTS {
             return Err(Error::Capacity {
                 needed: self.knots,
                 capacity: MAX_KNOTS,
             });
         }
-        if self.samples < 2 {
-            return bad("number of samples", "at least 2 are needed (both ends)");
-        }
-        if self.segment_time <= 0.0 {
-            return bad("segment time", "it must be positive (seconds)");
-        }
-        if self.knot_speed < 0.0 {
-            return bad("knot speed", "it must not be negative (m/s)");
-        }
-        if self.payload < 0.0 {
-            return bad(
+        // (holds, what, why not)
+        let rules = [
+            (
+                self.configurations >= 2,
+                "number of configurations",
+                "at least 2 are needed",
+            ),
+            (
+                self.knots >= 2,
+                "number of knots",
+                "at least 2 are needed (first and last point)",
+            ),
+            (
+                self.samples >= 2,
+                "number of samples",
+                "at least 2 are needed (both ends)",
+            ),
+            (
+                self.segment_time > 0.0,
+                "segment time",
+                "it must be positive (seconds)",
+            ),
+            (
+                self.knot_speed >= 0.0,
+                "knot speed",
+                "it must not be negative (m/s)",
+            ),
+            (
+                self.payload >= 0.0,
                 "payload",
                 "it is a weight in newtons and must not be negative",
-            );
-        }
-        if self.singular_threshold <= 1.0 {
-            return bad(
+            ),
+            (
+                self.singular_threshold > 1.0,
                 "singularity threshold",
                 "a condition number is >= 1: give a larger one",
-            );
-        }
-        if self.stall_torque <= 0.0 {
-            return bad("stall torque", "it must be positive (N m)");
+            ),
+            (
+                self.stall_torque > 0.0,
+                "stall torque",
+                "it must be positive (N m)",
+            ),
+        ];
+        if let Some(&(_, what, reason)) = rules.iter().find(|r| !r.0) {
+            return Err(Error::InvalidInput { what, reason });
         }
         Ok(())
     }

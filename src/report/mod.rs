@@ -418,18 +418,9 @@ fn problem11b(o: &mut String, probe: Option<&ProbeReport>) {
                     let _ = writeln!(o, "| {} | | | | skipped: {why} | | | no |", i + 1);
                     continue;
                 }
-                let _ = writeln!(
-                    o,
-                    "| {} | {:.1} | {:.1} | {:.0} | {} | {:.2} | {:.2} | {} |",
-                    i + 1,
-                    t.target[0] * 1000.0,
-                    t.target[1] * 1000.0,
-                    t.pitch.to_degrees(),
-                    t.nearest.as_ref().map_or("-", |(_, c)| c.as_str()),
-                    t.horizontal_error_mm,
-                    t.error_mm,
-                    if t.hit { "yes" } else { "no" }
-                );
+                let cells = t.cells().join(" | ");
+                let hit = if t.hit { "yes" } else { "no" };
+                let _ = writeln!(o, "| {} | {cells} | {hit} |", i + 1);
             }
             let _ = writeln!(
                 o,

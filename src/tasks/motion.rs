@@ -272,20 +272,16 @@ mod tests {
     }
 
     #[test]
-    fn a_target_outside_the_limits_is_refused() {
+    fn joint_moves_outside_the_limits_or_through_the_table_are_refused() {
         let m = ArmModel::dtu();
-        let to = Joints::new(3.0, 1.2, -0.8, -0.4);
-        let e = plan_joint_move(&m, &home(), &to, 1.0, 0.0).unwrap_err();
-        assert!(format!("{e:#}").contains("joint limits"), "{e:#}");
-    }
-
-    #[test]
-    fn a_path_through_the_table_is_refused() {
-        let m = ArmModel::dtu();
-        // Stretched out horizontally, then down: the stylus hits the table.
-        let to = Joints::new(0.0, 0.0, -0.2, -1.2);
-        let e = plan_joint_move(&m, &home(), &to, 1.0, 0.0).unwrap_err();
-        assert!(format!("{e:#}").contains("below the table"), "{e:#}");
+        for (to, why) in [
+            (Joints::new(3.0, 1.2, -0.8, -0.4), "joint limits"),
+            // Stretched out horizontally, then down: the stylus hits the table.
+            (Joints::new(0.0, 0.0, -0.2, -1.2), "below the table"),
+        ] {
+            let e = plan_joint_move(&m, &home(), &to, 1.0, 0.0).unwrap_err();
+            assert!(format!("{e:#}").contains(why), "{e:#}");
+        }
     }
 
     #[test]

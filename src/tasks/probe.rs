@@ -394,6 +394,25 @@ pub struct Touch {
     pub skipped: Option<String>,
 }
 
+impl Touch {
+    /// The touch as table cells: x and y (mm, one decimal), pitch (deg, whole), the nearest
+    /// candy's colour, the horizontal and 3-D errors (mm, two decimals).
+    #[must_use]
+    pub fn cells(&self) -> [String; 6] {
+        [
+            format!("{:.1}", self.target[0] * 1000.0),
+            format!("{:.1}", self.target[1] * 1000.0),
+            format!("{:.0}", self.pitch.to_degrees()),
+            self.nearest
+                .as_ref()
+                .map_or("-", |(_, c)| c.as_str())
+                .to_owned(),
+            format!("{:.2}", self.horizontal_error_mm),
+            format!("{:.2}", self.error_mm),
+        ]
+    }
+}
+
 /// Everything a probe run found and did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ProbeReport {
@@ -1091,9 +1110,7 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.starts_with("candies (--candies)"), "{e}");
-        let e = toml::from_str::<ProbeTask>("seed = 3\ncandys = 4")
-            .unwrap_err()
-            .to_string();
+        let e = crate::tasks::spec::toml_refusal::<ProbeTask>("seed = 3\ncandys = 4");
         assert!(e.contains("candys"), "{e}");
         let t: ProbeTask = toml::from_str(&ProbeTask::default().to_toml()).unwrap();
         assert_eq!(t, ProbeTask::default());

@@ -492,6 +492,14 @@ impl MoveTask {
     }
 }
 
+/// Why a task file's `text` is refused (for tests).
+#[cfg(test)]
+pub(crate) fn toml_refusal<T: serde::de::DeserializeOwned + core::fmt::Debug>(
+    text: &str,
+) -> String {
+    toml::from_str::<T>(text).unwrap_err().to_string()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -573,18 +581,14 @@ mod tests {
 
     #[test]
     fn a_file_names_unknown_and_mistyped_fields() {
-        let e = toml::from_str::<CircleTask>("knotz = 9")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("knotz"), "{e}");
-        let e = toml::from_str::<CircleTask>("[tracking]\nlead = 3.0")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("lead"), "{e}");
-        let e = toml::from_str::<CircleTask>("interpolant = \"cubic\"")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("joint-spline"), "{e}");
+        for (text, named) in [
+            ("knotz = 9", "knotz"),
+            ("[tracking]\nlead = 3.0", "lead"),
+            ("interpolant = \"cubic\"", "joint-spline"),
+        ] {
+            let e = toml_refusal::<CircleTask>(text);
+            assert!(e.contains(named), "{text}: {e}");
+        }
         let t: CircleTask = toml::from_str(
             "knots = 21\ninterpolant = \"joint-spline\"\n[timing]\nknot_speed_mm_s = 20.0",
         )
