@@ -730,6 +730,13 @@ mod tests {
             ),
             ("mass_kg = 0.06", "mass_kg = nan", "link[1].mass_kg", ""),
             (
+                "mass_kg = 0.08",
+                "mass_kg = inf",
+                "link[2].mass_kg",
+                "finite",
+            ),
+            ("min_rad = -2.2", "min_rad = 2.3", "joint[3].min", "swap"),
+            (
                 "[0.0, -1.0, 0.0]",
                 "[0.0, -2.0, 0.0]",
                 "camera.optical_rotation",

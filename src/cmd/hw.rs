@@ -282,18 +282,28 @@ pub enum CalibrateCommand {
     Check(CheckArgs),
 }
 
-/// `arm-cli calibrate check`.
+/// The arm `calibrate` works on.
 #[derive(clap::Args, Debug)]
-pub struct CheckArgs {
+pub struct CalibrateOn {
     /// Serial port of the arm.
     #[arg(long, conflicts_with = "sim")]
     pub port: Option<String>,
-    /// Check on the simulated arm in-process (verified against its true joint angles).
+    /// The simulated arm in-process: the tool moves it "by hand" itself, and `check` is
+    /// verified against its true joint angles.
     #[arg(long)]
     pub sim: bool,
-    /// With --sim: the arm is mis-mounted (as `sim serve --mis-mounted`).
+    /// With --sim: the arm is mis-mounted (as `sim serve --mis-mounted`); `joints` must find
+    /// its offsets.
     #[arg(long, requires = "sim")]
     pub mis_mounted: bool,
+}
+
+/// `arm-cli calibrate check`.
+#[derive(clap::Args, Debug)]
+pub struct CheckArgs {
+    /// The arm: its port, or the simulated one.
+    #[command(flatten)]
+    pub on: CalibrateOn,
     /// With --sim: flip this joint's direction in the calibration (a wrong calibration).
     #[arg(long, requires = "sim", value_parser = clap::value_parser!(u8).range(1..=4))]
     pub flip_joint: Option<u8>,
@@ -308,15 +318,9 @@ pub struct CheckArgs {
 /// `arm-cli calibrate joints`.
 #[derive(clap::Args, Debug)]
 pub struct JointsArgs {
-    /// Serial port of the arm.
-    #[arg(long, conflicts_with = "sim")]
-    pub port: Option<String>,
-    /// Calibrate the simulated arm in-process (the tool moves it "by hand" itself).
-    #[arg(long)]
-    pub sim: bool,
-    /// With --sim: a mis-mounted arm whose offsets the procedure must find.
-    #[arg(long, requires = "sim")]
-    pub mis_mounted: bool,
+    /// The arm: its port, or the simulated one.
+    #[command(flatten)]
+    pub on: CalibrateOn,
     /// Protocol (when no --calibration file is given).
     #[arg(long, value_enum, default_value = "1")]
     pub protocol: ProtocolArg,
@@ -543,7 +547,7 @@ fn calibrate_joints(args: &JointsArgs) -> Result<()> {
             c
         }
     };
-    let cal = if args.sim {
+    let cal = if args.on.sim {
         calibrate_simulated(args, &base)?
     } else {
         calibrate_on_port(args, &base)?
@@ -593,7 +597,7 @@ fn simulated_arm(cal: &Calibration, mis_mounted: bool) -> Result<Arm<SimTranspor
 /// Calibration on the simulated arm (mis-mounted with `--mis-mounted`): the poses and the
 /// sweep are made by moving the simulated servos by hand.
 fn calibrate_simulated(args: &JointsArgs, base: &Calibration) -> Result<Calibration> {
-    let mut arm = simulated_arm(base, args.mis_mounted)?;
+    let mut arm = simulated_arm(base, args.on.mis_mounted)?;
     arm.torque_off()?;
     let mut readings = [[0i32; 4]; 2];
     for (k, p) in calibrate::poses().iter().enumerate() {
@@ -624,7 +628,7 @@ fn calibrate_simulated(args: &JointsArgs, base: &Calibration) -> Result<Calibrat
 /// Calibration of the arm on the port: the user moves it by hand to the poses and through
 /// the sweep, with a live table of the angles.
 fn calibrate_on_port(args: &JointsArgs, base: &Calibration) -> Result<Calibration> {
-    let Some(port) = args.port.as_deref().or(base.port.as_deref()) else {
+    let Some(port) = args.on.port.as_deref().or(base.port.as_deref()) else {
         bail!(
             "say where the arm is: --port DEV (e.g. /dev/ttyUSB0), or --sim for the simulated arm"
         );
@@ -730,8 +734,8 @@ fn calibrate_check(args: &CheckArgs) -> Result<()> {
     let delta = args.degrees.to_radians();
     let home = Joints::new(0.0, core::f64::consts::FRAC_PI_2, 0.0, 0.0);
     let mut wrong = Vec::new();
-    if args.sim {
-        let mut arm = simulated_arm(&cal, args.mis_mounted)?;
+    if args.on.sim {
+        let mut arm = simulated_arm(&cal, args.on.mis_mounted)?;
         arm.torque_on()?;
         for j in 0..4 {
             let before = arm.sim().joint_angles().context("the simulated arm")?;
@@ -766,7 +770,7 @@ fn calibrate_check(args: &CheckArgs) -> Result<()> {
         }
         arm.torque_off()?;
     } else {
-        let Some(port) = crate::cmd::ports::resolve(args.port.as_deref(), &cal)? else {
+        let Some(port) = crate::cmd::ports::resolve(args.on.port.as_deref(), &cal)? else {
             bail!("say where the arm is: --port DEV (or `auto`, or set ARM_PORT), or --sim");
         };
         let mut arm = Arm::open(&cal, Some(&port))?;

@@ -80,15 +80,10 @@ fn model_show_round_trips_through_a_file() {
 fn a_bad_model_file_names_the_field_and_the_reason() {
     let d = tmp("badmodel");
     let good = std::fs::read_to_string(repo().join("models/dtu.toml")).unwrap();
+    // The parser's refusals are tested in src/model_file.rs; here, that the command shows
+    // the field and the reason, short.
     let cases = [
         ("a_mm = 93.0", "a_mm = 0.093", "joint[2].a_mm", "metres"),
-        ("min_rad = -2.2", "min_rad = 2.3", "joint[3].min", "swap"),
-        (
-            "mass_kg = 0.08",
-            "mass_kg = inf",
-            "link[2].mass_kg",
-            "finite",
-        ),
         ("alpha_rad = 0.0", "alpha = 0.0", "alpha", "unknown field"),
     ];
     for (from, to, field, reason) in cases {
@@ -249,30 +244,28 @@ fn moves_out_of_reach_or_limits_are_refused_before_moving() {
     assert!(err.contains("cannot open the arm"), "{err}");
 }
 
+/// `arm-cli probe --fast --json --seed SEED` with `more` options.
+fn probe_json(seed: u64, more: &[&str]) -> serde_json::Value {
+    let seed = seed.to_string();
+    let mut args = vec!["probe", "--fast", "--json", "--seed", &seed];
+    args.extend_from_slice(more);
+    arm_cli_json(&args)
+}
+
+/// The touches of a probe report that landed on a red candy.
+fn hits(r: &serde_json::Value) -> u64 {
+    let touches = r["touches"].as_array().unwrap();
+    touches.iter().filter(|t| t["hit"] == true).count() as u64
+}
+
 #[test]
 fn probe_touches_every_red_candy() {
     let d = tmp("probe");
     let rec = d.join("p.mcap");
-    let r = arm_cli_json(&[
-        "probe",
-        "--fast",
-        "--json",
-        "--seed",
-        "5",
-        "--candies",
-        "14",
-        "--record",
-        rec.to_str().unwrap(),
-    ]);
+    let r = probe_json(5, &["--candies", "14", "--record", rec.to_str().unwrap()]);
     let reds = r["reds"].as_u64().unwrap();
     assert!(reds >= 1);
-    let hits = r["touches"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|t| t["hit"] == true)
-        .count();
-    assert_eq!(hits as u64, reds, "{r:#}");
+    assert_eq!(hits(&r), reds, "{r:#}");
     assert_eq!(r["wrong"], 0);
     assert!(r["missed"].as_array().unwrap().is_empty());
     // A Smartie is 11 mm across: every touch lands well inside one.
@@ -305,16 +298,9 @@ fn probe_touches_every_red_candy() {
 fn probe_touches_touching_reds_once_each_over_ten_seeds() {
     // The scene puts most reds in touching rows of up to four.
     for seed in 20..30 {
-        let s = seed.to_string();
-        let r = arm_cli_json(&["probe", "--fast", "--json", "--seed", &s]);
+        let r = probe_json(seed, &[]);
         let reds = r["reds"].as_u64().unwrap();
-        let hits = r["touches"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|t| t["hit"] == true)
-            .count() as u64;
-        assert_eq!(hits, reds, "seed {seed}: {r:#}");
+        assert_eq!(hits(&r), reds, "seed {seed}: {r:#}");
         assert_eq!(
             r["touches"].as_array().unwrap().len() as u64,
             reds,
@@ -400,17 +386,7 @@ fn report_answers_every_problem() {
 fn probe_with_image_files_instead_of_a_camera_finds_the_same_candies() {
     let d = tmp("probe-files");
     let plots = d.join("plots");
-    let sim = arm_cli_json(&[
-        "probe",
-        "--fast",
-        "--json",
-        "--seed",
-        "8",
-        "--candies",
-        "10",
-        "--plots",
-        plots.to_str().unwrap(),
-    ]);
+    let sim = probe_json(8, &["--candies", "10", "--plots", plots.to_str().unwrap()]);
     // The annotated views of the simulated run stand in for the camera's pictures.
     let frames = d.join("frames");
     std::fs::create_dir_all(&frames).unwrap();
@@ -421,17 +397,10 @@ fn probe_with_image_files_instead_of_a_camera_finds_the_same_candies() {
             std::fs::copy(&p, frames.join(&name)).unwrap();
         }
     }
-    let cam = arm_cli_json(&[
-        "probe",
-        "--fast",
-        "--json",
-        "--seed",
-        "8",
-        "--candies",
-        "10",
-        "--camera",
-        frames.to_str().unwrap(),
-    ]);
+    let cam = probe_json(
+        8,
+        &["--candies", "10", "--camera", frames.to_str().unwrap()],
+    );
     assert_eq!(cam["ground_truth"], false);
     let pos = |r: &serde_json::Value| -> Vec<(f64, f64)> {
         r["located"]
