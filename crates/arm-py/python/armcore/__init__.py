@@ -13,157 +13,24 @@ wheels leave it out (``HAS_VISION`` says which); without it they raise ``ImportE
 naming what to install.
 """
 
-from armcore._armcore import (
-    Arm,
-    ArmError,
-    ArmModel,
-    Bus,
-    BusError,
-    BusTimeout,
-    CalibrationError,
-    CirclePlan,
-    IkSolution,
-    JointLimitError,
-    ModelFileError,
-    NumericalError,
-    ServoError,
-    SingularError,
-    UnreachableError,
-    UnsupportedModelError,
-    __version__,
-    bias_torques,
-    camera_optical_pose,
-    camera_pose,
-    circle_configurations,
-    circle_points,
-    condition_number,
-    coriolis_matrix,
-    forward_dynamics,
-    frames,
-    gravity_torques,
-    ik_all,
-    ik_branch,
-    ik_closest,
-    ik_o4_x4z,
-    inverse_dynamics,
-    inverse_velocity,
-    jacobian_camera,
-    jacobian_point,
-    jacobian_stylus,
-    kinetic_energy,
-    load_model_file,
-    manipulability,
-    mass_matrix,
-    model_file_text,
-    pitch,
-    plan,
-    potential_energy,
-    quintic,
-    quintic_trajectory,
-    reachable,
-    rnea,
-    run_circle,
-    singular_values,
-    static_torques,
-    static_torques_tip_force,
-    step,
-    stylus_pose,
-    task_jacobian,
-    tip_position,
-)
+# Every name of the native module: its ``__all__``, typed in _armcore.pyi (importing
+# ``__all__`` under its own name is how mypy, and so stubtest, learns this package's).
+from armcore._armcore import *  # noqa: F403
+from armcore._armcore import __all__ as __all__
+from armcore import _armcore
 
-from armcore import _armcore as _vision
-
-HAS_VISION = hasattr(_vision, "detect")
+HAS_VISION = hasattr(_armcore, "detect")
 if not HAS_VISION:  # a build without the camera part (the wheels): stand-ins that say so
-    from armcore import _no_vision as _vision  # type: ignore[no-redef]
+    from armcore._no_vision import *  # type: ignore[assignment]  # noqa: F403
 
-VisionError = _vision.VisionError
-back_project = _vision.back_project
-c270_intrinsics = _vision.c270_intrinsics
-calibrate = _vision.calibrate
-colour_mask = _vision.colour_mask
-detect = _vision.detect
-project = _vision.project
-render_checkerboard = _vision.render_checkerboard
-render_scene = _vision.render_scene
-run_probe = _vision.run_probe
-triangulate = _vision.triangulate
-
-from armcore import _display, reference
+from armcore import _display, _no_vision, reference
 
 ArmModel._repr_html_ = _display.arm_model_html  # type: ignore[attr-defined]
 CirclePlan._repr_html_ = _display.circle_plan_html  # type: ignore[attr-defined]
 CirclePlan._repr_png_ = _display.circle_plan_png  # type: ignore[attr-defined]
 
-__all__ = [
-    "Arm",
-    "ArmError",
-    "ArmModel",
-    "Bus",
-    "BusError",
-    "BusTimeout",
-    "CalibrationError",
-    "CirclePlan",
-    "HAS_VISION",
-    "IkSolution",
-    "JointLimitError",
-    "ModelFileError",
-    "NumericalError",
-    "ServoError",
-    "SingularError",
-    "UnreachableError",
-    "UnsupportedModelError",
-    "VisionError",
-    "__version__",
-    "back_project",
-    "bias_torques",
-    "c270_intrinsics",
-    "calibrate",
-    "camera_optical_pose",
-    "camera_pose",
-    "circle_configurations",
-    "circle_points",
-    "colour_mask",
-    "condition_number",
-    "coriolis_matrix",
-    "detect",
-    "forward_dynamics",
-    "frames",
-    "gravity_torques",
-    "ik_all",
-    "ik_branch",
-    "ik_closest",
-    "ik_o4_x4z",
-    "inverse_dynamics",
-    "inverse_velocity",
-    "jacobian_camera",
-    "jacobian_point",
-    "jacobian_stylus",
-    "kinetic_energy",
-    "load_model_file",
-    "manipulability",
-    "mass_matrix",
-    "model_file_text",
-    "pitch",
-    "plan",
-    "potential_energy",
-    "project",
-    "quintic",
-    "quintic_trajectory",
-    "reachable",
-    "reference",
-    "render_checkerboard",
-    "render_scene",
-    "rnea",
-    "run_circle",
-    "run_probe",
-    "singular_values",
-    "static_torques",
-    "static_torques_tip_force",
-    "step",
-    "stylus_pose",
-    "triangulate",
-    "task_jacobian",
-    "tip_position",
-]
+# With this package's own names, and the vision stand-ins in a build without vision.
+__all__ = [*__all__, "HAS_VISION", "reference"]
+if not HAS_VISION:
+    __all__ += _no_vision.__all__
+__all__.sort()

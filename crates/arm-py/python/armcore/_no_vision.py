@@ -20,6 +20,21 @@ MESSAGE = (
 )
 
 
+__all__ = [
+    "VisionError",
+    "back_project",
+    "c270_intrinsics",
+    "calibrate",
+    "colour_mask",
+    "detect",
+    "project",
+    "render_checkerboard",
+    "render_scene",
+    "run_probe",
+    "triangulate",
+]
+
+
 class VisionError(ArmError):
     """A camera or image error (raised only by builds with the vision part)."""
 
