@@ -8,12 +8,12 @@ use arm_core::jacobian as jac;
 use arm_core::{ArmModel, Circle, Jacobian, Joints, TaskJacobian, forward};
 use nalgebra::{Vector3, Vector6};
 use numpy::ndarray::Array1;
-use numpy::{IntoPyArray, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyList;
 
 use crate::convert::{
-    PerRowView, Rows, View, check_angles, map_rows, map_rows_into, new_array, one_or_batch,
+    PerRow, PerRowView, Rows, View, check_angles, map_rows, map_rows_into, new_array, one_or_batch,
     one_row, out_shape, per_row, row_buffer, rows, rows_for, small_array, try_vec,
 };
 use crate::errors::{bad_arg, to_py};
@@ -43,25 +43,24 @@ fn per_q<'py>(
         return per_q_into(py, q, inner, o, f);
     }
     let width: usize = inner.iter().product();
-    if let Some(one) = crate::convert::single_row::<4>(q, "q") {
-        let one = one?;
-        check_angles("q", &one, false)?;
+    // One configuration: a float, or a small array of shape `inner`.
+    let single = |q: &Joints| {
         let mut buf = [0.0f64; 96];
-        f(&Joints::from(one), &mut buf[..width]);
+        f(q, &mut buf[..width]);
         if inner.is_empty() {
             return Ok(pyo3::types::PyFloat::new(py, buf[0]).into_any());
         }
-        return small_array(py, inner, &buf[..width]);
+        small_array(py, inner, &buf[..width])
+    };
+    if let Some(one) = crate::convert::single_row::<4>(q, "q") {
+        let one = one?;
+        check_angles("q", &one, false)?;
+        return single(&Joints::from(one));
     }
     let r = rows::<4>(q, "q")?;
     check_angles("q", &r.arg.data, r.batched)?;
     if !r.batched {
-        let mut buf = [0.0f64; 96];
-        f(&q_of(&r.arg.data, 0), &mut buf[..width]);
-        if inner.is_empty() {
-            return Ok(pyo3::types::PyFloat::new(py, buf[0]).into_any());
-        }
-        return small_array(py, inner, &buf[..width]);
+        return single(&q_of(&r.arg.data, 0));
     }
     let data = &r.arg.data;
     let buf = row_buffer(r.n, width)?;
@@ -256,7 +255,7 @@ pub fn inverse_velocity<'py>(
     let vr = rows_for::<3>(v, "v", qr.n, qr.batched)?;
     let pr = match pitch_rate {
         Some(o) => per_row(o, "pitch_rate", qr.n, qr.batched)?,
-        None => crate::convert::PerRow::Scalar(0.0),
+        None => PerRow::Scalar(0.0),
     };
     let data: &[f64] = &qr.arg.data;
     let (vr, pr) = (vr.view(), pr.view());
@@ -320,30 +319,21 @@ fn sv_map<'py>(
     f: impl Fn(&nalgebra::Vector4<f64>, &mut [f64]) + Sync,
 ) -> PyResult<Bound<'py, PyAny>> {
     let inner: &[usize] = if width == 1 { &[] } else { &[4] };
-    match jac_arg(j)? {
-        JacIn::Geo(r) => {
-            let d: &[f64] = &r.arg.data;
-            let buf = row_buffer(r.n, width)?;
-            let out = py.detach(|| {
-                map_rows(buf, |i, o| {
-                    f(&jac::singular_values(&geo_of(d, i))?, o);
-                    Ok(())
-                })
-            });
-            finish(py, out, r.n, r.batched, inner)
-        }
-        JacIn::Task(r) => {
-            let d: &[f64] = &r.arg.data;
-            let buf = row_buffer(r.n, width)?;
-            let out = py.detach(|| {
-                map_rows(buf, |i, o| {
-                    f(&jac::singular_values_task(&task_of(d, i))?, o);
-                    Ok(())
-                })
-            });
-            finish(py, out, r.n, r.batched, inner)
-        }
-    }
+    // Row `i`'s singular values, for either kind of Jacobian.
+    type Sv = fn(&[f64], usize) -> Result<nalgebra::Vector4<f64>, arm_core::Error>;
+    let (r, sv): (Rows<'_>, Sv) = match jac_arg(j)? {
+        JacIn::Geo(r) => (r, |d, i| jac::singular_values(&geo_of(d, i))),
+        JacIn::Task(r) => (r, |d, i| jac::singular_values_task(&task_of(d, i))),
+    };
+    let d: &[f64] = &r.arg.data;
+    let buf = row_buffer(r.n, width)?;
+    let out = py.detach(|| {
+        map_rows(buf, |i, o| {
+            f(&sv(d, i)?, o);
+            Ok(())
+        })
+    });
+    finish(py, out, r.n, r.batched, inner)
 }
 
 /// Singular values, largest first, of a (6, 4) or (4, 4) Jacobian (or a batch): (4,) or
@@ -487,9 +477,42 @@ impl PyIkSolution {
     }
 }
 
-fn target(p: &View<'_>, pitch: &PerRowView<'_>, i: usize) -> TipTarget {
-    let [x, y, z] = p.row::<3>(i);
-    TipTarget::new(x, y, z, pitch.get(i))
+/// The tip targets of the IK functions: `position` ((3,) or (N, 3), m) with `pitch` (a
+/// number, or (N,) for a batch; rad).
+struct Targets<'py> {
+    position: Rows<'py>,
+    pitch: PerRow<'py>,
+}
+
+impl Targets<'_> {
+    /// A plain view for use without the GIL.
+    fn view(&self) -> TargetsView<'_> {
+        TargetsView {
+            position: self.position.view(),
+            pitch: self.pitch.view(),
+        }
+    }
+}
+
+fn targets<'py>(position: &Bound<'py, PyAny>, pitch: &Bound<'py, PyAny>) -> PyResult<Targets<'py>> {
+    let position = rows::<3>(position, "position")?;
+    let pitch = per_row(pitch, "pitch", position.n, position.batched)?;
+    Ok(Targets { position, pitch })
+}
+
+/// The values of [`Targets`] without the Python objects.
+#[derive(Clone, Copy)]
+struct TargetsView<'a> {
+    position: View<'a>,
+    pitch: PerRowView<'a>,
+}
+
+impl TargetsView<'_> {
+    /// The target of row `i`.
+    fn get(&self, i: usize) -> TipTarget {
+        let [x, y, z] = self.position.row::<3>(i);
+        TipTarget::new(x, y, z, self.pitch.get(i))
+    }
 }
 
 fn sol_list<'py>(py: Python<'py>, sols: &ik::IkSolutions) -> PyResult<Bound<'py, PyList>> {
@@ -511,30 +534,26 @@ pub fn ik_all<'py>(
     model: Model<'_, 'py>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    let p = rows::<3>(position, "position")?;
-    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
-    let (n, pv, ph) = (p.n, p.view(), ph.view());
-    if !p.batched {
-        let sols = ik::ik_all(&m, &target(&pv, &ph, 0)).map_err(|e| to_py(py, e, None))?;
+    let t = targets(position, pitch)?;
+    let (n, tv) = (t.position.n, t.view());
+    if !t.position.batched {
+        let sols = ik::ik_all(&m, &tv.get(0)).map_err(|e| to_py(py, e, None))?;
         return Ok(sol_list(py, &sols)?.into_any());
     }
     let buf = row_buffer(n, 24)?;
     let out = py.detach(|| {
-        map_rows(buf, |i, o| {
-            let t = target(&pv, &ph, i);
-            match ik::ik_all(&m, &t) {
-                Ok(sols) => {
-                    for s in &sols {
-                        let b = Branch::ALL.iter().position(|b| *b == s.branch).unwrap_or(0);
-                        o[b * 4..b * 4 + 4].copy_from_slice(s.q.as_slice());
-                        o[16 + b] = 1.0;
-                        o[20 + b] = if s.is_valid() { 1.0 } else { 0.0 };
-                    }
-                    Ok(())
+        map_rows(buf, |i, o| match ik::ik_all(&m, &tv.get(i)) {
+            Ok(sols) => {
+                for s in &sols {
+                    let b = Branch::ALL.iter().position(|b| *b == s.branch).unwrap_or(0);
+                    o[b * 4..b * 4 + 4].copy_from_slice(s.q.as_slice());
+                    o[16 + b] = 1.0;
+                    o[20 + b] = if s.is_valid() { 1.0 } else { 0.0 };
                 }
-                Err(arm_core::Error::Unreachable { .. }) => Ok(()),
-                Err(e) => Err(e),
+                Ok(())
             }
+            Err(arm_core::Error::Unreachable { .. }) => Ok(()),
+            Err(e) => Err(e),
         })
     });
     let buf = match out {
@@ -550,15 +569,16 @@ pub fn ik_all<'py>(
         valid.extend(row[20..24].iter().map(|v| *v != 0.0));
     }
     let qa = new_array(py, &[n, 4, 4], q)?;
-    let ra = Array1::from_vec(reach)
-        .into_shape_with_order((n, 4))
-        .map_err(internal)?
-        .into_pyarray(py);
-    let va = Array1::from_vec(valid)
-        .into_shape_with_order((n, 4))
-        .map_err(internal)?
-        .into_pyarray(py);
+    let (ra, va) = (by_branch(py, reach, n)?, by_branch(py, valid, n)?);
     Ok((qa, ra, va).into_pyobject(py)?.into_any())
+}
+
+/// An (n, 4) bool array of `flags`, n rows of one flag per branch.
+fn by_branch(py: Python<'_>, flags: Vec<bool>, n: usize) -> PyResult<Bound<'_, PyArray2<bool>>> {
+    Ok(Array1::from_vec(flags)
+        .into_shape_with_order((n, 4))
+        .map_err(internal)?
+        .into_pyarray(py))
 }
 
 fn internal(e: impl core::fmt::Display) -> PyErr {
@@ -581,19 +601,18 @@ pub fn ik_branch<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
     let b = branch_from(branch)?;
-    let p = rows::<3>(position, "position")?;
-    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
-    let (n, pv, ph) = (p.n, p.view(), ph.view());
-    let buf = row_buffer(n, 4)?;
+    let t = targets(position, pitch)?;
+    let tv = t.view();
+    let buf = row_buffer(t.position.n, 4)?;
     let out = py.detach(|| {
         map_rows(buf, |i, o| {
-            let s = ik::ik_branch(&m, &target(&pv, &ph, i), b)?;
+            let s = ik::ik_branch(&m, &tv.get(i), b)?;
             let q = if check_limits { s.valid()? } else { s.q };
             o.copy_from_slice(q.as_slice());
             Ok(())
         })
     });
-    finish(py, out, p.n, p.batched, &[4])
+    finish(py, out, t.position.n, t.position.batched, &[4])
 }
 
 /// The solution inside the limits closest to `q_ref` ((4,) or (N, 4), rad) for tip
@@ -608,20 +627,19 @@ pub fn ik_closest<'py>(
     model: Model<'_, 'py>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    let p = rows::<3>(position, "position")?;
-    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
-    let (n, pv, ph) = (p.n, p.view(), ph.view());
-    let qr = rows_for::<4>(q_ref, "q_ref", p.n, p.batched)?;
+    let t = targets(position, pitch)?;
+    let (n, batched, tv) = (t.position.n, t.position.batched, t.view());
+    let qr = rows_for::<4>(q_ref, "q_ref", n, batched)?;
     let qr = qr.view();
     let buf = row_buffer(n, 4)?;
     let out = py.detach(|| {
         map_rows(buf, |i, o| {
-            let s = ik::ik_closest(&m, &target(&pv, &ph, i), &Joints::from(qr.row::<4>(i)))?;
+            let s = ik::ik_closest(&m, &tv.get(i), &Joints::from(qr.row::<4>(i)))?;
             o.copy_from_slice(s.q.as_slice());
             Ok(())
         })
     });
-    finish(py, out, p.n, p.batched, &[4])
+    finish(py, out, n, batched, &[4])
 }
 
 /// The assignment's form of problem 2: tip position `o4` ((3,), m) and only the
@@ -658,13 +676,12 @@ pub fn reachable<'py>(
     model: Model<'_, 'py>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let m = model_or_dtu(model);
-    let p = rows::<3>(position, "position")?;
-    let ph = per_row(pitch, "pitch", p.n, p.batched)?;
-    let (n, pv, ph) = (p.n, p.view(), ph.view());
-    let buf = row_buffer(n, 1)?;
+    let t = targets(position, pitch)?;
+    let tv = t.view();
+    let buf = row_buffer(t.position.n, 1)?;
     let out = py.detach(|| {
         map_rows(buf, |i, o| {
-            o[0] = if ik::reachable(&m, &target(&pv, &ph, i)) {
+            o[0] = if ik::reachable(&m, &tv.get(i)) {
                 1.0
             } else {
                 0.0
@@ -673,7 +690,7 @@ pub fn reachable<'py>(
         })
     });
     let v = out.unwrap_or_default();
-    if !p.batched {
+    if !t.position.batched {
         return Ok(pyo3::types::PyBool::new(py, v[0] != 0.0)
             .to_owned()
             .into_any());

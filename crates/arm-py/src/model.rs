@@ -36,6 +36,16 @@ fn per_joint<const W: usize>(
     Ok(core::array::from_fn(|i| r.row::<W>(i)))
 }
 
+/// A (4, W) array of one row `row(x)` per joint's `x` (the reverse of [`per_joint`]).
+fn per_joint_array<'py, T, const W: usize>(
+    py: Python<'py>,
+    joints: &[T; 4],
+    row: impl Fn(&T) -> [f64; W],
+) -> PyResult<Bound<'py, PyAny>> {
+    let d: Vec<f64> = joints.iter().flat_map(row).collect();
+    small_array(py, &[4, W], &d)
+}
+
 /// The model an optional `model=` argument means: the given one or the DTU arm.
 pub fn model_or_dtu(m: Option<&Bound<'_, PyArmModel>>) -> ArmModel {
     match m {
@@ -216,13 +226,7 @@ impl PyArmModel {
     /// DH table, shape (4, 4): rows of (d m, a m, alpha rad, theta_offset rad).
     #[getter]
     fn dh<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let d: Vec<f64> = self
-            .inner
-            .dh
-            .iter()
-            .flat_map(|r| [r.d, r.a, r.alpha, r.theta_offset])
-            .collect();
-        small_array(py, &[4, 4], &d)
+        per_joint_array(py, &self.inner.dh, |r| [r.d, r.a, r.alpha, r.theta_offset])
     }
 
     /// Stylus tip in frame 4, (4, 4) homogeneous transform (m).
@@ -240,13 +244,7 @@ impl PyArmModel {
     /// Joint limits, shape (4, 2): (min, max) per joint, rad.
     #[getter]
     fn limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let d: Vec<f64> = self
-            .inner
-            .limits
-            .iter()
-            .flat_map(|l| [l.min, l.max])
-            .collect();
-        small_array(py, &[4, 2], &d)
+        per_joint_array(py, &self.inner.limits, |l| [l.min, l.max])
     }
 
     /// Link masses, shape (4,), kg.
@@ -259,13 +257,7 @@ impl PyArmModel {
     /// Centres of mass, shape (4, 3), m, each in its link's DH frame.
     #[getter]
     fn coms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let d: Vec<f64> = self
-            .inner
-            .links
-            .iter()
-            .flat_map(|l| [l.com.x, l.com.y, l.com.z])
-            .collect();
-        small_array(py, &[4, 3], &d)
+        per_joint_array(py, &self.inner.links, |l| [l.com.x, l.com.y, l.com.z])
     }
 
     /// Inertia tensors at the centres of mass, shape (4, 3, 3), kg m^2, link DH axes.

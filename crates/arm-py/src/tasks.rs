@@ -8,6 +8,7 @@ use arm::model_file::{load_model, write_model};
 use arm::tasks::probe::{ProbeReport, ProbeTask, probe};
 use arm::tasks::run_circle::{RunSummary, execute};
 use arm::tasks::spec::{CircleTask, Outputs, TargetSpec, ValidCircle};
+use arm_core::ArmModel;
 use pyo3::create_exception;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -29,21 +30,6 @@ create_exception!(
 
 fn task_err(e: anyhow::Error) -> PyErr {
     ArmError::new_err(format!("{e:#}"))
-}
-
-fn target_spec(
-    port: Option<String>,
-    calibration: Option<String>,
-    protocol: u8,
-) -> PyResult<TargetSpec> {
-    let spec = TargetSpec {
-        port,
-        calibration: calibration.map(PathBuf::from),
-        protocol,
-        ..TargetSpec::default()
-    };
-    spec.validate().map_err(|e| bad_arg("protocol", e))?;
-    Ok(spec)
 }
 
 /// A task from Python: `None` (the default), a dict of its fields (nested dicts for the
@@ -106,14 +92,54 @@ fn summary_dict<'py>(
     Ok(d)
 }
 
-/// What a run from Python writes: the recording `record` when given; it runs fast.
-fn outputs(record: Option<String>, command_line: &str) -> Outputs {
-    Outputs {
-        fast: true,
-        record: record.map(PathBuf::from),
-        plots: None,
-        command_line: command_line.to_owned(),
-        live: None,
+/// Where a task from Python runs: the model, the arm (the one on `port`, else the
+/// simulated arm, on the simulator's virtual clock), and what it writes: the recording
+/// `record` when given. It runs fast.
+struct Runner {
+    model: ArmModel,
+    spec: TargetSpec,
+    out: Outputs,
+}
+
+impl Runner {
+    /// `command_line` names the run in the recording.
+    fn new(
+        model: Option<&Bound<'_, PyArmModel>>,
+        record: Option<String>,
+        port: Option<String>,
+        calibration: Option<String>,
+        protocol: u8,
+        command_line: &str,
+    ) -> PyResult<Self> {
+        let spec = TargetSpec {
+            port,
+            calibration: calibration.map(PathBuf::from),
+            protocol,
+            ..TargetSpec::default()
+        };
+        spec.validate().map_err(|e| bad_arg("protocol", e))?;
+        let out = Outputs {
+            fast: true,
+            record: record.map(PathBuf::from),
+            plots: None,
+            command_line: command_line.to_owned(),
+            live: None,
+        };
+        Ok(Runner {
+            model: model_or_dtu(model),
+            spec,
+            out,
+        })
+    }
+
+    /// Run `task` (model, arm, outputs) without the GIL; its errors as `ArmError`.
+    fn run<R: Send>(
+        &self,
+        py: Python<'_>,
+        task: impl FnOnce(&ArmModel, &TargetSpec, &Outputs) -> anyhow::Result<R> + Send,
+    ) -> PyResult<R> {
+        py.detach(|| task(&self.model, &self.spec, &self.out))
+            .map_err(task_err)
     }
 }
 
@@ -141,15 +167,18 @@ pub fn run_circle<'py>(
     protocol: u8,
     model: Option<&Bound<'py, PyArmModel>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let m = model_or_dtu(model);
     let task = task_from::<CircleTask>(task)?
         .validate()
         .map_err(bad_task)?;
-    let spec = target_spec(port, calibration, protocol)?;
-    let out = outputs(record, "armcore.run_circle()");
-    let s = py
-        .detach(|| execute(&m, &task, &spec, &out))
-        .map_err(task_err)?;
+    let runner = Runner::new(
+        model,
+        record,
+        port,
+        calibration,
+        protocol,
+        "armcore.run_circle()",
+    )?;
+    let s = runner.run(py, |m, spec, out| execute(m, &task, spec, out))?;
     summary_dict(py, &s, &task)
 }
 
@@ -180,7 +209,6 @@ pub fn run_probe<'py>(
     protocol: u8,
     model: Option<&Bound<'py, PyArmModel>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let m = model_or_dtu(model);
     let mut t = task_from::<ProbeTask>(task)?;
     if let Some(s) = seed {
         t.seed = s;
@@ -189,11 +217,15 @@ pub fn run_probe<'py>(
         t.candies = c;
     }
     let t = t.validate().map_err(bad_task)?;
-    let spec = target_spec(port, calibration, protocol)?;
-    let out = outputs(record, "armcore.run_probe()");
-    let r = py
-        .detach(|| probe(&m, &t, &spec, &out, None))
-        .map_err(task_err)?;
+    let runner = Runner::new(
+        model,
+        record,
+        port,
+        calibration,
+        protocol,
+        "armcore.run_probe()",
+    )?;
+    let r = runner.run(py, |m, spec, out| probe(m, &t, spec, out, None))?;
     probe_dict(py, &r, &t)
 }
 

@@ -15,7 +15,7 @@ use pyo3::create_exception;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::convert::{new_array, rows};
+use crate::convert::{new_array, out_shape, rows};
 use crate::errors::{ArmError, bad_arg};
 use crate::model::{pose_of, transform_parts};
 
@@ -171,11 +171,47 @@ fn pose_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Pose> {
     Ok(pose_of(r, &d))
 }
 
+/// Run the detector step `step` without the GIL on `image` ((H, W, 3) uint8 in `format`)
+/// with the detector `params` (default "red"), as `detect` and `colour_mask` take them.
+fn with_detector<'py, T: Send>(
+    py: Python<'py>,
+    image: &Bound<'py, PyAny>,
+    params: Option<&Bound<'py, PyAny>>,
+    format: &str,
+    step: impl FnOnce(&ImageView<'_>, &DetectorParams) -> Result<T, arm_vision::Error> + Send,
+) -> PyResult<T> {
+    let p = params.map_or_else(|| Ok(DetectorParams::red()), params_of)?;
+    let fmt = format_of(format)?;
+    let img = image_arg(image, "image")?;
+    let view = img.view(fmt, "image")?;
+    py.detach(|| step(&view, &p))
+        .map_err(|e| vis_err(e, "image"))
+}
+
+/// An output array that does not take its shape: an internal error.
+fn shape_err(e: numpy::ndarray::ShapeError) -> PyErr {
+    VisionError::new_err(e.to_string())
+}
+
 /// The intrinsics of the course's Logitech C270 (1280x960): a dict of width, height, fx,
 /// fy, cx, cy (px) and distortion (k1, k2, p1, p2, k3).
 #[pyfunction]
 pub fn c270_intrinsics(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     intrinsics_dict(py, &Intrinsics::c270())
+}
+
+/// One row `f(blob)` per blob: (K,) for W = 1, else (K, W).
+fn blob_column<'py, const W: usize>(
+    py: Python<'py>,
+    blobs: &[arm_vision::Blob],
+    f: impl Fn(&arm_vision::Blob) -> [f64; W],
+) -> PyResult<Bound<'py, PyAny>> {
+    let inner: &[usize] = if W == 1 { &[] } else { &[W] };
+    new_array(
+        py,
+        &out_shape(blobs.len(), true, inner),
+        blobs.iter().flat_map(f).collect(),
+    )
 }
 
 /// Detect candies in `image` ((H, W, 3) uint8, `format` "bgr" or "rgb") with the
@@ -195,45 +231,19 @@ pub fn detect<'py>(
     params: Option<&Bound<'py, PyAny>>,
     format: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let p = params.map_or_else(|| Ok(DetectorParams::red()), params_of)?;
-    let fmt = format_of(format)?;
-    let img = image_arg(image, "image")?;
-    let view = img.view(fmt, "image")?;
-    let blobs = py
-        .detach(|| arm_vision::detect::detect(&view, &p))
-        .map_err(|e| vis_err(e, "image"))?;
+    let blobs = with_detector(py, image, params, format, arm_vision::detect::detect)?;
     let k = blobs.len();
     let d = PyDict::new(py);
     d.set_item(
         "centroid",
-        new_array(
-            py,
-            &[k, 2],
-            blobs
-                .iter()
-                .flat_map(|b| [b.centroid_px.x, b.centroid_px.y])
-                .collect(),
-        )?,
+        blob_column(py, &blobs, |b| [b.centroid_px.x, b.centroid_px.y])?,
     )?;
-    d.set_item(
-        "area",
-        new_array(py, &[k], blobs.iter().map(|b| b.area_px).collect())?,
-    )?;
-    d.set_item(
-        "circularity",
-        new_array(py, &[k], blobs.iter().map(|b| b.circularity).collect())?,
-    )?;
-    d.set_item(
-        "convexity",
-        new_array(py, &[k], blobs.iter().map(|b| b.convexity).collect())?,
-    )?;
-    d.set_item(
-        "mean_bgr",
-        new_array(py, &[k, 3], blobs.iter().flat_map(|b| b.mean_bgr).collect())?,
-    )?;
+    d.set_item("area", blob_column(py, &blobs, |b| [b.area_px])?)?;
+    d.set_item("circularity", blob_column(py, &blobs, |b| [b.circularity])?)?;
+    d.set_item("convexity", blob_column(py, &blobs, |b| [b.convexity])?)?;
+    d.set_item("mean_bgr", blob_column(py, &blobs, |b| b.mean_bgr)?)?;
     let bbox: Vec<i64> = blobs.iter().flat_map(|b| b.bbox.map(i64::from)).collect();
-    let bbox =
-        Array2::from_shape_vec((k, 4), bbox).map_err(|e| VisionError::new_err(e.to_string()))?;
+    let bbox = Array2::from_shape_vec((k, 4), bbox).map_err(shape_err)?;
     d.set_item("bbox", bbox.into_pyarray(py))?;
     let colours: Vec<&str> = blobs
         .iter()
@@ -264,15 +274,8 @@ pub fn colour_mask<'py>(
     params: Option<&Bound<'py, PyAny>>,
     format: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let p = params.map_or_else(|| Ok(DetectorParams::red()), params_of)?;
-    let fmt = format_of(format)?;
-    let img = image_arg(image, "image")?;
-    let view = img.view(fmt, "image")?;
-    let mask = py
-        .detach(|| arm_vision::detect::colour_mask(&view, &p))
-        .map_err(|e| vis_err(e, "image"))?;
-    let a = Array2::from_shape_vec((mask.height, mask.width), mask.data)
-        .map_err(|e| VisionError::new_err(e.to_string()))?;
+    let mask = with_detector(py, image, params, format, arm_vision::detect::colour_mask)?;
+    let a = Array2::from_shape_vec((mask.height, mask.width), mask.data).map_err(shape_err)?;
     Ok(a.into_pyarray(py).into_any())
 }
 
@@ -297,8 +300,7 @@ pub fn back_project<'py>(
     }
     let pts = pixels_to_plane(&k, &cam, &px, plane_z).map_err(|e| vis_err(e, "pixels"))?;
     let flat: Vec<f64> = pts.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-    let shape: &[usize] = if r.batched { &[r.n, 3] } else { &[3] };
-    new_array(py, shape, flat)
+    new_array(py, &out_shape(r.n, r.batched, &[3]), flat)
 }
 
 /// Triangulate one point seen at `pixels[i]` ((V, 2) px) by cameras whose optical frames
@@ -363,14 +365,12 @@ pub fn project<'py>(
     let pts: Vec<Point3<f64>> = (0..r.n).map(|i| Point3::from(r.row::<3>(i))).collect();
     let px = world_to_pixels(&k, &cam, &pts).map_err(|e| vis_err(e, "points"))?;
     let flat: Vec<f64> = px.iter().flat_map(|p| [p.x, p.y]).collect();
-    let shape: &[usize] = if r.batched { &[r.n, 2] } else { &[2] };
-    new_array(py, shape, flat)
+    new_array(py, &out_shape(r.n, r.batched, &[2]), flat)
 }
 
 fn image_to_numpy<'py>(py: Python<'py>, img: Image) -> PyResult<Bound<'py, PyAny>> {
     let ch = img.format.channels();
-    let a = Array3::from_shape_vec((img.height, img.width, ch), img.data)
-        .map_err(|e| VisionError::new_err(e.to_string()))?;
+    let a = Array3::from_shape_vec((img.height, img.width, ch), img.data).map_err(shape_err)?;
     Ok(a.into_pyarray(py).into_any())
 }
 
