@@ -7,6 +7,16 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 
+# The arm's topics, with their message types, in a run's recording and on its live page.
+ARM_TOPICS = {
+    "/robot_description": "std_msgs/msg/String",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/joint_commands": "sensor_msgs/msg/JointState",
+    "/tip_pose": "geometry_msgs/msg/PoseStamped",
+}
+
 
 def arm_cli() -> Path:
     """The `arm-cli` binary: $ARM_CLI, else built by cargo."""

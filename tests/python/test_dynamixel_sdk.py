@@ -10,58 +10,25 @@ import os
 import signal
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 
 from armcli_helper import release_arm_cli as arm_cli
+from sdk_helper import dxl, open_port, sdk_oracle, serve, stop  # noqa: F401 (the fixture)
 
-try:
-    import dynamixel_sdk as dxl
-except ImportError as e:  # the oracle of these tests: without it they must fail, not skip
-    dxl = None
-    MISSING_SDK = f"{e}; install it with `.venv/bin/pip install -r requirements-dev.txt`"
-
-REPO = Path(__file__).resolve().parents[2]
 IDS = (1, 2, 3, 4)
 
 
 class Server:
+    """`arm-cli sim serve --protocol P`; `stop` checks that it exits cleanly."""
+
     def __init__(self, protocol: int):
-        self.proc = subprocess.Popen(
-            [arm_cli(), "sim", "serve", "--protocol", str(protocol)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        line = self.proc.stdout.readline().strip()
-        if not line.startswith("/dev/"):
-            self.proc.kill()
-            pytest.fail(f"sim serve printed {line!r}, stderr: {self.proc.stderr.read()}")
-        self.path = line
+        self.proc, self.path = serve("--protocol", str(protocol))
 
     def stop(self) -> str:
-        self.proc.send_signal(signal.SIGINT)
-        try:
-            _, err = self.proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            pytest.fail("sim serve did not stop on Ctrl-C (SIGINT)")
+        err = stop(self.proc)
         assert self.proc.returncode == 0, err
         return err
-
-
-@pytest.fixture(autouse=True)
-def _oracle():
-    if dxl is None:
-        pytest.fail(f"dynamixel_sdk is missing ({MISSING_SDK})")
-
-
-def open_port(path: str):
-    port = dxl.PortHandler(path)
-    assert port.openPort(), f"cannot open {path}"
-    assert port.setBaudRate(1_000_000)
-    return port
 
 
 def ok(result, packet):
@@ -69,6 +36,16 @@ def ok(result, packet):
     *value, comm, error = result
     assert comm == dxl.COMM_SUCCESS, packet.getTxRxResult(comm)
     return (value[0] if value else None), error
+
+
+def connect(server: Server, protocol: float, model: int):
+    """The SDK's port and packet handler of `protocol` on `server`, once every servo of
+    the arm has answered a ping as `model`, without an error."""
+    port = open_port(server.path)
+    ph = dxl.PacketHandler(protocol)
+    for i in IDS:
+        assert ok(ph.ping(port, i), ph) == (model, 0)
+    return port, ph
 
 
 @pytest.fixture
@@ -86,11 +63,7 @@ def v2_server():
 
 
 def test_protocol1_ax12a_arm(v1_server):
-    port = open_port(v1_server.path)
-    ph = dxl.PacketHandler(1.0)
-    for i in IDS:
-        model, err = ok(ph.ping(port, i), ph)
-        assert (model, err) == (12, 0)
+    port, ph = connect(v1_server, 1.0, model=12)
     # No servo 9.
     _, comm, _ = ph.ping(port, 9)
     assert comm != dxl.COMM_SUCCESS
@@ -128,11 +101,7 @@ def test_protocol1_ax12a_arm(v1_server):
 
 
 def test_protocol2_xl430_arm(v2_server):
-    port = open_port(v2_server.path)
-    ph = dxl.PacketHandler(2.0)
-    for i in IDS:
-        model, err = ok(ph.ping(port, i), ph)
-        assert (model, err) == (1060, 0)
+    port, ph = connect(v2_server, 2.0, model=1060)
     found, comm = ph.broadcastPing(port)
     assert comm == dxl.COMM_SUCCESS
     assert sorted(found) == list(IDS)
@@ -234,16 +203,8 @@ def test_sim_serve_never_blocks_on_a_client_that_does_not_read():
     """A client that floods pings and leaves without reading: the server still answers the
     next client, and Ctrl-C stops it at once. Started without a controlling terminal (as
     under `setsid`), the pty must not become one (O_NOCTTY): a clean exit, not SIGHUP."""
-    proc = subprocess.Popen(
-        [arm_cli(), "sim", "serve", "--protocol", "1"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc, path = serve("--protocol", "1", start_new_session=True)
     try:
-        path = proc.stdout.readline().strip()
-        assert path.startswith("/dev/"), proc.stderr.read()
         flood_without_reading(path)
         port = open_port(path)
         ph = dxl.PacketHandler(1.0)

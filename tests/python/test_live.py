@@ -21,19 +21,12 @@ from mcap_ros2.decoder import DecoderFactory
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 
-from armcli_helper import REPO, arm_cli
+from armcli_helper import ARM_TOPICS, REPO, arm_cli
 
 ARM_RGB = (255, 140, 0)
 # The circle at 100 Hz in real time: about 10 s from start to end.
 CIRCLE = ["circle"]
-PAGE_TOPICS = {
-    "/robot_description": "std_msgs/msg/String",
-    "/tf_static": "tf2_msgs/msg/TFMessage",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/joint_commands": "sensor_msgs/msg/JointState",
-    "/tip_pose": "geometry_msgs/msg/PoseStamped",
-}
+PAGE_TOPICS = ARM_TOPICS
 
 
 def binary() -> Path:

@@ -17,17 +17,10 @@ from mcap.records import Message, Schema, Channel
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from armcli_helper import REPO, arm_cli, evaluate, run
+from armcli_helper import ARM_TOPICS, REPO, arm_cli, evaluate, run
 
-CIRCLE_TOPICS = {
-    "/robot_description": "std_msgs/msg/String",
-    "/tf_static": "tf2_msgs/msg/TFMessage",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/joint_commands": "sensor_msgs/msg/JointState",
-    "/tip_pose": "geometry_msgs/msg/PoseStamped",
-    "/servo_health": "diagnostic_msgs/msg/DiagnosticArray",
-}
+# The arm's topics and the servos' health.
+CIRCLE_TOPICS = {**ARM_TOPICS, "/servo_health": "diagnostic_msgs/msg/DiagnosticArray"}
 
 
 def stamp_ns(header):

@@ -5,47 +5,17 @@ that heats up until it raises its overheating alarm.
 The binary is $ARM_CLI, or target/release/arm-cli.
 """
 
-import os
-import signal
-import subprocess
 import time
-from pathlib import Path
 
-import pytest
-
-from armcli_helper import release_arm_cli as arm_cli
-
-try:
-    import dynamixel_sdk as dxl
-except ImportError as e:  # the oracle of these tests: without it they must fail, not skip
-    dxl = None
-    MISSING_SDK = f"{e}; install it with `.venv/bin/pip install -r requirements-dev.txt`"
-
-
-@pytest.fixture(autouse=True)
-def _oracle():
-    if dxl is None:
-        pytest.fail(f"dynamixel_sdk is missing ({MISSING_SDK})")
-
-REPO = Path(__file__).resolve().parents[2]
+from sdk_helper import dxl, open_port, sdk_oracle, serve, stop  # noqa: F401 (the fixture)
 
 
 class Server:
     """`arm-cli sim serve ARGS` on a pseudo-terminal, with the SDK's port and packet handlers."""
 
     def __init__(self, *args: str):
-        self.proc = subprocess.Popen(
-            [arm_cli(), "sim", "serve", *args],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        line = self.proc.stdout.readline().strip()
-        if not line.startswith("/dev/"):
-            self.proc.kill()
-            pytest.fail(f"sim serve printed {line!r}, stderr: {self.proc.stderr.read()}")
-        self.port = dxl.PortHandler(line)
-        assert self.port.openPort() and self.port.setBaudRate(1_000_000)
+        self.proc, path = serve(*args)
+        self.port = open_port(path)
         self.packet = dxl.PacketHandler(1.0)
 
     def __enter__(self):
@@ -53,11 +23,7 @@ class Server:
 
     def __exit__(self, *exc):
         self.port.closePort()
-        self.proc.send_signal(signal.SIGINT)
-        try:
-            self.proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
+        stop(self.proc)
 
 
 def test_factory_fresh_servos_answer_as_id_1_one_at_a_time():

@@ -27,12 +27,7 @@ from pathlib import Path
 import pytest
 
 from armcli_helper import release_arm_cli as arm_cli
-
-try:
-    import dynamixel_sdk as dxl
-except ImportError as e:  # the oracle of these tests: without it they must fail, not skip
-    dxl = None
-    MISSING_SDK = f"{e}; install it with `.venv/bin/pip install -r requirements-dev.txt`"
+from sdk_helper import dxl, open_port, sdk_oracle  # noqa: F401 (the fixture)
 
 REPO = Path(__file__).resolve().parents[2]
 # A loaded 2-core machine: every wait is long, and ends as soon as what it waits for shows.
@@ -54,12 +49,6 @@ def ticks(j: int, q: float) -> int:
 
 def angle(j: int, t: int) -> float:
     return Q_CENTRE[j] + (t - 512) * RAD_PER_TICK
-
-
-@pytest.fixture(autouse=True)
-def _oracle():
-    if dxl is None:
-        pytest.fail(f"dynamixel_sdk is missing ({MISSING_SDK})")
 
 
 class Proc:
@@ -159,9 +148,7 @@ class Sdk:
     """ROBOTIS's PortHandler and Protocol 1.0 PacketHandler on the pty, at 1 Mbps."""
 
     def __init__(self, path: str):
-        self.port = dxl.PortHandler(path)
-        assert self.port.openPort(), f"the SDK cannot open {path}"
-        assert self.port.setBaudRate(1_000_000)
+        self.port = open_port(path)
         self.ph = dxl.PacketHandler(1.0)
 
     def __enter__(self):

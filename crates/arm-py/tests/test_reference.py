@@ -1,6 +1,7 @@
 """armcore.reference: reference values against the shared vectors, and compare/check as
 GRADING.md describes them, exercised through the graders' own packages."""
 
+import importlib.util
 import json
 import math
 import unittest
@@ -10,6 +11,7 @@ import pytest
 
 import armcore as ac
 from armcore import reference as R
+from conftest import REPO_ROOT
 
 
 # ----------------------------------------------------------------- reference values
@@ -268,31 +270,16 @@ def test_gradescope_utils_json_runner(tmp_path):
 
 
 def test_otter_exception_test_file():
-    from otter.test_files.exception_test import ExceptionTestFile
-
-    src = '''
-from otter.test_files import test_case
-from armcore.reference import check
-
-OK_FORMAT = False
-name = "problem3"
-points = 4
-
-@test_case(points=2)
-def test_table(q):
-    check(q, "problem3")
-
-@test_case(points=2, hidden=True)
-def test_table_hidden(q):
-    check(q, "problem3", show_expected=False)
-'''
-    tf = ExceptionTestFile.from_string(src, path="problem3.py")
-    tf.run({"q": ref3()})
+    # The Otter test file of the wheel's grading example (tests/wheel/grade_otter.py, which
+    # runs alone in a clean venv), graded here as well.
+    spec = importlib.util.spec_from_file_location("grade_otter", REPO_ROOT / "tests/wheel/grade_otter.py")
+    grade_otter = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(grade_otter)
+    tf = grade_otter.grade(ref3())
     assert tf.passed_all and tf.grade == 1.0
     s = ref3()
     s[:10] += 0.5
-    tf = ExceptionTestFile.from_string(src, path="problem3.py")
-    tf.run({"q": s})
+    tf = grade_otter.grade(s)
     assert not tf.passed_all and tf.score == 0
     assert "problem3:" in tf.summary()
 

@@ -51,3 +51,16 @@ pub fn rng(seed: u64) -> rand::rngs::StdRng {
     use rand::SeedableRng;
     rand::rngs::StdRng::seed_from_u64(seed)
 }
+
+/// Assert that every value of `got` is within `tol` of the same entry of `want` (as many
+/// of them), naming entry `i` of a failure `what(i)`.
+pub fn assert_each_close(got: &[f64], want: &[f64], tol: f64, what: impl Fn(usize) -> String) {
+    assert_eq!(got.len(), want.len(), "{}: how many values", what(0));
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!(
+            (g - w).abs() <= tol,
+            "{}: {g} vs {w} (tol {tol:e})",
+            what(i)
+        );
+    }
+}

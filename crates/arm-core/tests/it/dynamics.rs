@@ -12,7 +12,7 @@ use nalgebra::{Matrix4, Vector3};
 use rand::Rng;
 
 use crate::alloc_free::count_allocs;
-use crate::common::{joints, rng, rows, vectors};
+use crate::common::{assert_each_close, joints, rng, rows, vectors};
 
 fn matrix(v: &serde_json::Value) -> Matrix4<f64> {
     let r = rows(v);
@@ -27,12 +27,7 @@ fn scale(m: &[f64]) -> f64 {
 
 fn assert_close(what: &str, got: &[f64], want: &[f64], rel: f64, floor: f64) {
     let tol = rel * scale(want).max(floor);
-    for (k, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!(
-            (g - w).abs() <= tol,
-            "{what}[{k}]: got {g:e}, want {w:e} (tol {tol:e})"
-        );
-    }
+    assert_each_close(got, want, tol, |k| format!("{what}[{k}]"));
 }
 
 #[test]
@@ -128,19 +123,26 @@ fn random_states(
     })
 }
 
-/// The central difference of `f` at `q` along `step`, per unit of `h` (the step's size).
-fn central<T>(q: &Joints, step: Joints, h: f64, f: impl Fn(&Joints) -> T) -> T
+/// The step of the central differences, rad.
+const H: f64 = 1e-6;
+
+/// The derivative of `f` at `q` along `dir` (a joint velocity, or a unit joint) by
+/// central differences.
+fn along<T>(q: &Joints, dir: Joints, f: impl Fn(&Joints) -> T) -> T
 where
     T: core::ops::Sub<Output = T> + core::ops::Div<f64, Output = T>,
 {
-    (f(&(q + step)) - f(&(q - step))) / (2.0 * h)
+    (f(&(q + dir * H)) - f(&(q - dir * H))) / (2.0 * H)
 }
 
-/// A step of `h` in joint `k` alone.
-fn nudge(k: usize, h: f64) -> Joints {
-    let mut e = Joints::zeros();
-    e[k] = h;
-    e
+/// The partial derivative of `f` at `q` in joint `k`, by central differences.
+fn partial<T>(q: &Joints, k: usize, f: impl Fn(&Joints) -> T) -> T
+where
+    T: core::ops::Sub<Output = T> + core::ops::Div<f64, Output = T>,
+{
+    let mut unit = Joints::zeros();
+    unit[k] = 1.0;
+    along(q, unit, f)
 }
 
 #[test]
@@ -158,11 +160,10 @@ fn mass_matrix_is_symmetric_positive_definite() {
 #[test]
 fn mass_matrix_derivatives_match_central_differences() {
     let m = ArmModel::dtu();
-    let h = 1e-6;
     for (q, qd, _) in random_states(&m, 102, 200) {
         let dd = mass_matrix_derivatives(&m, &q);
         for (k, ddk) in dd.iter().enumerate() {
-            let fd = central(&q, nudge(k, h), h, |x| mass_matrix(&m, x));
+            let fd = partial(&q, k, |x| mass_matrix(&m, x));
             assert!(
                 (ddk - fd).abs().max() < 1e-9 * (1.0 + fd.abs().max()) + 1e-12,
                 "dD/dq{k} at {q:?}"
@@ -170,7 +171,7 @@ fn mass_matrix_derivatives_match_central_differences() {
         }
         // D' by the chain rule against a central difference along the motion.
         let rate = mass_matrix_rate(&m, &q, &qd);
-        let fd = central(&q, qd * h, h, |x| mass_matrix(&m, x));
+        let fd = along(&q, qd, |x| mass_matrix(&m, x));
         assert!((rate - fd).abs().max() < 1e-10, "D' at {q:?}");
     }
 }
@@ -202,12 +203,11 @@ fn inverse_dynamics_at_rest_is_gravity() {
 #[test]
 fn gravity_is_the_gradient_of_the_potential_energy() {
     let m = ArmModel::dtu();
-    let h = 1e-6;
+    let at_rest = Joints::zeros();
     for (q, _, _) in random_states(&m, 105, 100) {
         let g = gravity(&m, &q);
-        let z = Joints::zeros();
         for k in 0..4 {
-            let fd = central(&q, nudge(k, h), h, |x| total_energy(&m, x, &z));
+            let fd = partial(&q, k, |x| total_energy(&m, x, &at_rest));
             assert!((g[k] - fd).abs() < 1e-9, "g[{k}] {} vs dP/dq {fd}", g[k]);
         }
     }

@@ -13,7 +13,7 @@ use nalgebra::{SVector, Vector3};
 use rand::Rng;
 
 use crate::alloc_free::count_allocs;
-use crate::common::{rng, rows, vectors};
+use crate::common::{assert_each_close, rng, rows, vectors};
 
 fn random_state(r: &mut impl Rng) -> JointState {
     State {
@@ -21,6 +21,17 @@ fn random_state(r: &mut impl Rng) -> JointState {
         qd: Joints::from_fn(|_, _| r.random_range(-1.0..1.0)),
         qdd: Joints::from_fn(|_, _| r.random_range(-3.0..3.0)),
     }
+}
+
+/// A random configuration with the elbow bent (q3 in -2 .. `q3_max` rad, `q3_max` < 0),
+/// away from the straight-elbow singularity.
+fn bent_elbow(r: &mut impl Rng, q3_max: f64) -> Joints {
+    Joints::new(
+        r.random_range(-1.0..1.0),
+        r.random_range(0.8..2.0),
+        r.random_range(-2.0..q3_max),
+        r.random_range(-1.0..1.0),
+    )
 }
 
 fn close(a: &Joints, b: &Joints, tol: f64) -> bool {
@@ -87,15 +98,9 @@ fn problem6_segments_a_and_d_equal_the_seed() {
         assert_eq!(want.len(), 4);
         for (joint, w) in want.iter().enumerate() {
             let got = traj.segments()[index].coefficients(joint);
-            for k in 0..6 {
-                assert!(
-                    (got[k] - w[k]).abs() < 1e-9,
-                    "segment {name} joint {} c{k}: {} vs seed {}",
-                    joint + 1,
-                    got[k],
-                    w[k]
-                );
-            }
+            assert_each_close(&got, w, 1e-9, |k| {
+                format!("segment {name} joint {} c{k} against the seed", joint + 1)
+            });
         }
     }
     // the report's printed form of A, joint 1: -0.0056592 t^5 + 0.039546 t^4 - 0.082728 t^3 + 0.21018
@@ -273,12 +278,7 @@ fn inverse_acceleration_matches_differentiated_kinematics() {
     let m = ArmModel::dtu();
     let mut r = rng(203);
     for _ in 0..200 {
-        let q = Joints::new(
-            r.random_range(-1.0..1.0),
-            r.random_range(0.8..2.0),
-            r.random_range(-2.0..-0.5),
-            r.random_range(-1.0..1.0),
-        );
+        let q = bent_elbow(&mut r, -0.5);
         let qd = Joints::from_fn(|_, _| r.random_range(-1.0..1.0));
         let qdd = Joints::from_fn(|_, _| r.random_range(-2.0..2.0));
         // tip acceleration along q(t) = q + qd t + qdd t^2 / 2, by central differences
@@ -350,12 +350,7 @@ fn task_solver_agrees_with_inverse_velocity_and_refuses_singularities() {
     let m = ArmModel::dtu();
     let mut r = rng(204);
     for _ in 0..200 {
-        let q = Joints::new(
-            r.random_range(-1.0..1.0),
-            r.random_range(0.8..2.0),
-            r.random_range(-2.0..-0.3),
-            r.random_range(-1.0..1.0),
-        );
+        let q = bent_elbow(&mut r, -0.3);
         let kin = forward(&m, &q);
         let v = Vector3::new(
             r.random_range(-0.05..0.05),

@@ -8,7 +8,7 @@ use arm_core::jacobian::{
 use arm_core::{ArmModel, Joints, forward};
 use nalgebra::Vector3;
 
-use crate::common::{floats, joints, rows, vectors};
+use crate::common::{assert_each_close, floats, joints, rows, vectors};
 
 /// The assignment's circle, from the assignment's text (not from the crate).
 fn assignment_circle() -> Circle {
@@ -33,15 +33,9 @@ fn problem3_table1_matches_seed_to_4_decimals() {
     let seed = rows(&v["problem3_table1_seed_4dp"]);
     assert_eq!(seed.len(), 37);
     for (j, (q, s)) in problem3().iter().zip(&seed).enumerate() {
-        for i in 0..4 {
-            assert!(
-                (q[i] - s[i]).abs() <= 0.5e-4 + 1e-12,
-                "row {j} q{}: {} vs seed {}",
-                i + 1,
-                q[i],
-                s[i]
-            );
-        }
+        assert_each_close(q.as_slice(), s, 0.5e-4 + 1e-12, |i| {
+            format!("row {j} q{} against the seed", i + 1)
+        });
     }
 }
 
@@ -52,27 +46,20 @@ fn problem3_matches_precise_values() {
     let targets = rows(&v["problem3_tip_targets_mm"]);
     let circle = assignment_circle();
     for (j, q) in problem3().iter().enumerate() {
-        for i in 0..4 {
-            assert!((q[i] - precise[j][i]).abs() < 1e-9, "row {j} q{}", i + 1);
-        }
+        assert_each_close(q.as_slice(), &precise[j], 1e-9, |i| {
+            format!("row {j} q{}", i + 1)
+        });
         let p = circle.point(Circle::sample_angle(j, 37)) * 1000.0;
-        for i in 0..3 {
-            assert!((p[i] - targets[j][i]).abs() < 1e-9, "target {j}");
-        }
+        assert_each_close(p.as_slice(), &targets[j], 1e-9, |i| {
+            format!("target {j}[{i}]")
+        });
     }
 }
 
 fn assert_mat_close(got: &[[f64; 4]], want: &[Vec<f64>], tol: f64, what: &str) {
     assert_eq!(got.len(), want.len());
     for (r, (g, w)) in got.iter().zip(want).enumerate() {
-        for c in 0..4 {
-            assert!(
-                (g[c] - w[c]).abs() <= tol,
-                "{what}[{r},{c}]: {} vs {}",
-                g[c],
-                w[c]
-            );
-        }
+        assert_each_close(g, w, tol, |c| format!("{what}[{r},{c}]"));
     }
 }
 
@@ -123,15 +110,7 @@ fn problem5_joint_velocities() {
     let q = problem3()[9];
     let k = forward(&m, &q);
     let qd = inverse_velocity(&m, &k, &Vector3::new(0.0, -0.003, 0.0), 0.0).unwrap();
-    for i in 0..4 {
-        assert!(
-            (qd[i] - want[i]).abs() < 1e-12,
-            "q{}' = {} vs {}",
-            i + 1,
-            qd[i],
-            want[i]
-        );
-    }
+    assert_each_close(qd.as_slice(), &want, 1e-12, |i| format!("q{}'", i + 1));
 }
 
 #[test]
@@ -141,13 +120,5 @@ fn problem9_static_torques_at_phi0() {
     let m = ArmModel::dtu();
     let k = forward(&m, &problem3()[0]);
     let tau = static_torques_tip_force(&m, &k, &Vector3::new(0.0, 0.0, -1.0)) * 1000.0;
-    for i in 0..4 {
-        assert!(
-            (tau[i] - want[i]).abs() < 1e-9,
-            "tau{} = {} vs {}",
-            i + 1,
-            tau[i],
-            want[i]
-        );
-    }
+    assert_each_close(tau.as_slice(), &want, 1e-9, |i| format!("tau{}", i + 1));
 }
