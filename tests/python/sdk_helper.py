@@ -60,3 +60,18 @@ def open_port(path: str):
     assert port.openPort(), f"the SDK cannot open {path}"
     assert port.setBaudRate(1_000_000)
     return port
+
+
+class Sdk:
+    """ROBOTIS's PortHandler on the pseudo-terminal `path` at 1 Mbps (closed on leaving a
+    `with` block) and its Protocol 1.0 PacketHandler `packet`."""
+
+    def __init__(self, path: str):
+        self.port = open_port(path)
+        self.packet = dxl.PacketHandler(1.0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.port.closePort()

@@ -7,22 +7,18 @@ The binary is $ARM_CLI, or target/release/arm-cli.
 
 import time
 
-from sdk_helper import dxl, open_port, sdk_oracle, serve, stop  # noqa: F401 (the fixture)
+from sdk_helper import Sdk, dxl, sdk_oracle, serve, stop  # noqa: F401 (the fixture)
 
 
-class Server:
+class Server(Sdk):
     """`arm-cli sim serve ARGS` on a pseudo-terminal, with the SDK's port and packet handlers."""
 
     def __init__(self, *args: str):
         self.proc, path = serve(*args)
-        self.port = open_port(path)
-        self.packet = dxl.PacketHandler(1.0)
-
-    def __enter__(self):
-        return self
+        super().__init__(path)
 
     def __exit__(self, *exc):
-        self.port.closePort()
+        super().__exit__(*exc)
         stop(self.proc)
 
 

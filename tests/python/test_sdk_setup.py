@@ -27,7 +27,8 @@ from pathlib import Path
 import pytest
 
 from armcli_helper import release_arm_cli as arm_cli
-from sdk_helper import dxl, open_port, sdk_oracle  # noqa: F401 (the fixture)
+import sdk_helper
+from sdk_helper import dxl, sdk_oracle  # noqa: F401 (the fixture)
 
 REPO = Path(__file__).resolve().parents[2]
 # A loaded 2-core machine: every wait is long, and ends as soon as what it waits for shows.
@@ -144,27 +145,17 @@ class Server(Proc):
             pytest.fail("sim serve did not stop on Ctrl-C (SIGINT)")
 
 
-class Sdk:
-    """ROBOTIS's PortHandler and Protocol 1.0 PacketHandler on the pty, at 1 Mbps."""
-
-    def __init__(self, path: str):
-        self.port = open_port(path)
-        self.ph = dxl.PacketHandler(1.0)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.port.closePort()
+class Sdk(sdk_helper.Sdk):
+    """The SDK on the pty, with the reads these tests make."""
 
     def ping(self, i: int):
-        model, comm, err = self.ph.ping(self.port, i)
+        model, comm, err = self.packet.ping(self.port, i)
         return model if comm == dxl.COMM_SUCCESS else None
 
     def read(self, i: int, addr: int, size: int) -> int:
-        f = self.ph.read1ByteTxRx if size == 1 else self.ph.read2ByteTxRx
+        f = self.packet.read1ByteTxRx if size == 1 else self.packet.read2ByteTxRx
         value, comm, _ = f(self.port, i, addr)
-        assert comm == dxl.COMM_SUCCESS, f"ID {i} @{addr}: {self.ph.getTxRxResult(comm)}"
+        assert comm == dxl.COMM_SUCCESS, f"ID {i} @{addr}: {self.packet.getTxRxResult(comm)}"
         return value
 
     def eeprom(self, i: int) -> dict:
@@ -278,7 +269,7 @@ def test_a_heated_servo_reads_hot_through_the_sdk_while_the_others_stay_cool():
             deadline = time.monotonic() + TIMEOUT_S
             temps, alarm = [first], 0
             while time.monotonic() < deadline:
-                t, comm, err = s.ph.read1ByteTxRx(s.port, 3, PRESENT_TEMPERATURE)
+                t, comm, err = s.packet.read1ByteTxRx(s.port, 3, PRESENT_TEMPERATURE)
                 if comm == dxl.COMM_SUCCESS:
                     temps.append(t)
                     alarm = err
