@@ -144,7 +144,8 @@ impl IkSolution {
     }
 }
 
-/// Up to eight solutions, fixed capacity (four branches for each of up to two pitches).
+/// Up to eight solutions, fixed capacity (four branches for each of up to two pitches);
+/// a slice of them (`len`, `iter`, indexing, ...) through `Deref`.
 #[derive(Debug, Clone, Copy)]
 pub struct IkSolutions {
     items: [IkSolution; 8],
@@ -178,27 +179,17 @@ impl IkSolutions {
         &self.items[..self.len]
     }
 
-    /// Iterate over every solution, valid or not.
-    pub fn iter(&self) -> core::slice::Iter<'_, IkSolution> {
-        self.as_slice().iter()
-    }
-
-    /// Number of solutions.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    /// `true` when there is no solution.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
     /// The solution of a branch (the first with that branch).
     #[must_use]
     pub fn branch(&self, branch: Branch) -> Option<&IkSolution> {
         self.iter().find(|s| s.branch == branch)
+    }
+}
+
+impl core::ops::Deref for IkSolutions {
+    type Target = [IkSolution];
+    fn deref(&self) -> &[IkSolution] {
+        self.as_slice()
     }
 }
 

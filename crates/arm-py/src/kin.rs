@@ -519,30 +519,47 @@ fn sol_list<'py>(py: Python<'py>, sols: &ik::IkSolutions) -> PyResult<Bound<'py,
     PyList::new(py, sols.iter().map(|s| PyIkSolution { sol: *s }))
 }
 
-/// Every closed-form IK solution (problem 2) for the tip at `position` (m, base frame) with
-/// stylus pitch `pitch` (rad). One target (3,): a list of `IkSolution`, branches in the
-/// order front_up, front_down, flipped_up, flipped_down (unreachable ones left out; raises
-/// `UnreachableError` when none reaches). A batch (N, 3): a tuple `(q, reachable, valid)`
-/// of shapes (N, 4, 4) rad, (N, 4) bool, (N, 4) bool, indexed by branch in that order
-/// (q is 0 where not reachable); never raises for an unreachable row.
-#[pyfunction]
-#[pyo3(signature = (position, pitch, *, model=None))]
-pub fn ik_all<'py>(
+/// Defines `#[pyfunction] name(position, pitch, *, model=None)`, which hands the model and
+/// the tip targets ([`targets`]) to `body(py, model, targets)`.
+macro_rules! target_fn {
+    ($(#[$doc:meta])* $name:ident, $body:ident) => {
+        $(#[$doc])*
+        #[pyfunction]
+        #[pyo3(signature = (position, pitch, *, model=None))]
+        pub fn $name<'py>(
+            py: Python<'py>,
+            position: &Bound<'py, PyAny>,
+            pitch: &Bound<'py, PyAny>,
+            model: Model<'_, 'py>,
+        ) -> PyResult<Bound<'py, PyAny>> {
+            $body(py, &model_or_dtu(model), &targets(position, pitch)?)
+        }
+    };
+}
+
+target_fn! {
+    /// Every closed-form IK solution (problem 2) for the tip at `position` (m, base frame) with
+    /// stylus pitch `pitch` (rad). One target (3,): a list of `IkSolution`, branches in the
+    /// order front_up, front_down, flipped_up, flipped_down (unreachable ones left out; raises
+    /// `UnreachableError` when none reaches). A batch (N, 3): a tuple `(q, reachable, valid)`
+    /// of shapes (N, 4, 4) rad, (N, 4) bool, (N, 4) bool, indexed by branch in that order
+    /// (q is 0 where not reachable); never raises for an unreachable row.
+    ik_all, all_solutions
+}
+
+fn all_solutions<'py>(
     py: Python<'py>,
-    position: &Bound<'py, PyAny>,
-    pitch: &Bound<'py, PyAny>,
-    model: Model<'_, 'py>,
+    m: &ArmModel,
+    t: &Targets<'_>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let m = model_or_dtu(model);
-    let t = targets(position, pitch)?;
     let (n, tv) = (t.position.n, t.view());
     if !t.position.batched {
-        let sols = ik::ik_all(&m, &tv.get(0)).map_err(|e| to_py(py, e, None))?;
+        let sols = ik::ik_all(m, &tv.get(0)).map_err(|e| to_py(py, e, None))?;
         return Ok(sol_list(py, &sols)?.into_any());
     }
     let buf = row_buffer(n, 24)?;
     let out = py.detach(|| {
-        map_rows(buf, |i, o| match ik::ik_all(&m, &tv.get(i)) {
+        map_rows(buf, |i, o| match ik::ik_all(m, &tv.get(i)) {
             Ok(sols) => {
                 for s in &sols {
                     let b = Branch::ALL.iter().position(|b| *b == s.branch).unwrap_or(0);
@@ -665,23 +682,22 @@ pub fn ik_o4_x4z<'py>(
     sol_list(py, &sols)
 }
 
-/// `True` where some branch reaches the tip `position` (m) with `pitch` (rad) inside the
-/// joint limits: bool or (N,) bool.
-#[pyfunction]
-#[pyo3(signature = (position, pitch, *, model=None))]
-pub fn reachable<'py>(
+target_fn! {
+    /// `True` where some branch reaches the tip `position` (m) with `pitch` (rad) inside the
+    /// joint limits: bool or (N,) bool.
+    reachable, reachable_flags
+}
+
+fn reachable_flags<'py>(
     py: Python<'py>,
-    position: &Bound<'py, PyAny>,
-    pitch: &Bound<'py, PyAny>,
-    model: Model<'_, 'py>,
+    m: &ArmModel,
+    t: &Targets<'_>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let m = model_or_dtu(model);
-    let t = targets(position, pitch)?;
     let tv = t.view();
     let buf = row_buffer(t.position.n, 1)?;
     let out = py.detach(|| {
         map_rows(buf, |i, o| {
-            o[0] = if ik::reachable(&m, &tv.get(i)) {
+            o[0] = if ik::reachable(m, &tv.get(i)) {
                 1.0
             } else {
                 0.0

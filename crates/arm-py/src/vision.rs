@@ -214,26 +214,41 @@ fn blob_column<'py, const W: usize>(
     )
 }
 
-/// Detect candies in `image` ((H, W, 3) uint8, `format` "bgr" or "rgb") with the
-/// detector `params` ("red", the default: red candies by the colour model; "all": every
-/// colour; "hsv": the HSV red bands; "report": the report's thresholds; or a dict of
-/// detector fields, e.g. `{"colours": ["red", "pink"], "min_area_px": 200}` or
-/// `{"bands": [{"lower": [0, 120, 40], "upper": [6, 255, 255]}]}`, the rest as "red").
-/// Returns a dict of arrays, one row per candy sorted by row then column: centroid (K, 2)
-/// px (x right, y down), area (K,) px^2, circularity (K,), convexity (K,), mean_bgr (K, 3),
-/// bbox (K, 4) int (x, y, w, h), colour (list of K names, "" with HSV bands), group (K,)
-/// int (the touching group), split_from (K,) int (candies in that group).
-#[pyfunction]
-#[pyo3(signature = (image, *, params=None, format="bgr"))]
-pub fn detect<'py>(
-    py: Python<'py>,
-    image: &Bound<'py, PyAny>,
-    params: Option<&Bound<'py, PyAny>>,
-    format: &str,
-) -> PyResult<Bound<'py, PyDict>> {
-    let blobs = with_detector(py, image, params, format, arm_vision::detect::detect)?;
-    let k = blobs.len();
+/// Defines `#[pyfunction] name(image, *, params=None, format="bgr")`, which runs the
+/// detector step `step` on the image ([`with_detector`]) and returns `output(py, result)`.
+macro_rules! detector_fn {
+    ($(#[$doc:meta])* $name:ident, $step:path, $output:ident -> $ret:ty) => {
+        $(#[$doc])*
+        #[pyfunction]
+        #[pyo3(signature = (image, *, params=None, format="bgr"))]
+        pub fn $name<'py>(
+            py: Python<'py>,
+            image: &Bound<'py, PyAny>,
+            params: Option<&Bound<'py, PyAny>>,
+            format: &str,
+        ) -> PyResult<Bound<'py, $ret>> {
+            $output(py, with_detector(py, image, params, format, $step)?)
+        }
+    };
+}
+
+detector_fn! {
+    /// Detect candies in `image` ((H, W, 3) uint8, `format` "bgr" or "rgb") with the
+    /// detector `params` ("red", the default: red candies by the colour model; "all": every
+    /// colour; "hsv": the HSV red bands; "report": the report's thresholds; or a dict of
+    /// detector fields, e.g. `{"colours": ["red", "pink"], "min_area_px": 200}` or
+    /// `{"bands": [{"lower": [0, 120, 40], "upper": [6, 255, 255]}]}`, the rest as "red").
+    /// Returns a dict of arrays, one row per candy sorted by row then column: centroid (K, 2)
+    /// px (x right, y down), area (K,) px^2, circularity (K,), convexity (K,), mean_bgr (K, 3),
+    /// bbox (K, 4) int (x, y, w, h), colour (list of K names, "" with HSV bands), group (K,)
+    /// int (the touching group), split_from (K,) int (candies in that group).
+    detect, arm_vision::detect::detect, blobs_dict -> PyDict
+}
+
+/// The dict of arrays that `detect` returns.
+fn blobs_dict(py: Python<'_>, blobs: Vec<arm_vision::Blob>) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
+    let k = blobs.len();
     d.set_item(
         "centroid",
         blob_column(py, &blobs, |b| [b.centroid_px.x, b.centroid_px.y])?,
@@ -264,17 +279,14 @@ pub fn detect<'py>(
     Ok(d)
 }
 
-/// The binary colour mask of the detector (before the blob filters): (H, W) uint8, 255
-/// where the colour matches.
-#[pyfunction]
-#[pyo3(signature = (image, *, params=None, format="bgr"))]
-pub fn colour_mask<'py>(
-    py: Python<'py>,
-    image: &Bound<'py, PyAny>,
-    params: Option<&Bound<'py, PyAny>>,
-    format: &str,
-) -> PyResult<Bound<'py, PyAny>> {
-    let mask = with_detector(py, image, params, format, arm_vision::detect::colour_mask)?;
+detector_fn! {
+    /// The binary colour mask of the detector (before the blob filters): (H, W) uint8, 255
+    /// where the colour matches.
+    colour_mask, arm_vision::detect::colour_mask, mask_array -> PyAny
+}
+
+/// The (H, W) uint8 array of a mask.
+fn mask_array(py: Python<'_>, mask: Image) -> PyResult<Bound<'_, PyAny>> {
     let a = Array2::from_shape_vec((mask.height, mask.width), mask.data).map_err(shape_err)?;
     Ok(a.into_pyarray(py).into_any())
 }
