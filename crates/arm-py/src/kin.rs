@@ -519,20 +519,23 @@ fn sol_list<'py>(py: Python<'py>, sols: &ik::IkSolutions) -> PyResult<Bound<'py,
     PyList::new(py, sols.iter().map(|s| PyIkSolution { sol: *s }))
 }
 
-/// Defines `#[pyfunction] name(position, pitch, *, model=None)`, which hands the model and
-/// the tip targets ([`targets`]) to `body(py, model, targets)`.
+/// Defines `#[pyfunction] name(position, pitch, *, model=None)` whose body `body` (the
+/// function's own: `?` and `return` leave it) sees the model as `m` and the tip targets
+/// ([`targets`]) as `t`.
 macro_rules! target_fn {
-    ($(#[$doc:meta])* $name:ident, $body:ident) => {
+    ($(#[$doc:meta])* $name:ident, |$py:ident, $m:ident, $t:ident| $body:block) => {
         $(#[$doc])*
         #[pyfunction]
         #[pyo3(signature = (position, pitch, *, model=None))]
         pub fn $name<'py>(
-            py: Python<'py>,
+            $py: Python<'py>,
             position: &Bound<'py, PyAny>,
             pitch: &Bound<'py, PyAny>,
             model: Model<'_, 'py>,
         ) -> PyResult<Bound<'py, PyAny>> {
-            $body(py, &model_or_dtu(model), &targets(position, pitch)?)
+            let $m = &model_or_dtu(model);
+            let $t = targets(position, pitch)?;
+            $body
         }
     };
 }
@@ -544,50 +547,44 @@ target_fn! {
     /// `UnreachableError` when none reaches). A batch (N, 3): a tuple `(q, reachable, valid)`
     /// of shapes (N, 4, 4) rad, (N, 4) bool, (N, 4) bool, indexed by branch in that order
     /// (q is 0 where not reachable); never raises for an unreachable row.
-    ik_all, all_solutions
-}
-
-fn all_solutions<'py>(
-    py: Python<'py>,
-    m: &ArmModel,
-    t: &Targets<'_>,
-) -> PyResult<Bound<'py, PyAny>> {
-    let (n, tv) = (t.position.n, t.view());
-    if !t.position.batched {
-        let sols = ik::ik_all(m, &tv.get(0)).map_err(|e| to_py(py, e, None))?;
-        return Ok(sol_list(py, &sols)?.into_any());
-    }
-    let buf = row_buffer(n, 24)?;
-    let out = py.detach(|| {
-        map_rows(buf, |i, o| match ik::ik_all(m, &tv.get(i)) {
-            Ok(sols) => {
-                for s in &sols {
-                    let b = Branch::ALL.iter().position(|b| *b == s.branch).unwrap_or(0);
-                    o[b * 4..b * 4 + 4].copy_from_slice(s.q.as_slice());
-                    o[16 + b] = 1.0;
-                    o[20 + b] = if s.is_valid() { 1.0 } else { 0.0 };
+    ik_all, |py, m, t| {
+        let (n, tv) = (t.position.n, t.view());
+        if !t.position.batched {
+            let sols = ik::ik_all(m, &tv.get(0)).map_err(|e| to_py(py, e, None))?;
+            return Ok(sol_list(py, &sols)?.into_any());
+        }
+        let buf = row_buffer(n, 24)?;
+        let out = py.detach(|| {
+            map_rows(buf, |i, o| match ik::ik_all(m, &tv.get(i)) {
+                Ok(sols) => {
+                    for s in &sols {
+                        let b = Branch::ALL.iter().position(|b| *b == s.branch).unwrap_or(0);
+                        o[b * 4..b * 4 + 4].copy_from_slice(s.q.as_slice());
+                        o[16 + b] = 1.0;
+                        o[20 + b] = if s.is_valid() { 1.0 } else { 0.0 };
+                    }
+                    Ok(())
                 }
-                Ok(())
-            }
-            Err(arm_core::Error::Unreachable { .. }) => Ok(()),
-            Err(e) => Err(e),
-        })
-    });
-    let buf = match out {
-        Ok(v) => v,
-        Err((i, e)) => return Err(to_py(py, e, Some(i))),
-    };
-    let mut q = try_vec(n, 16)?;
-    let mut reach = try_vec(n, 4)?;
-    let mut valid = try_vec(n, 4)?;
-    for row in buf.chunks_exact(24) {
-        q.extend_from_slice(&row[..16]);
-        reach.extend(row[16..20].iter().map(|v| *v != 0.0));
-        valid.extend(row[20..24].iter().map(|v| *v != 0.0));
+                Err(arm_core::Error::Unreachable { .. }) => Ok(()),
+                Err(e) => Err(e),
+            })
+        });
+        let buf = match out {
+            Ok(v) => v,
+            Err((i, e)) => return Err(to_py(py, e, Some(i))),
+        };
+        let mut q = try_vec(n, 16)?;
+        let mut reach = try_vec(n, 4)?;
+        let mut valid = try_vec(n, 4)?;
+        for row in buf.chunks_exact(24) {
+            q.extend_from_slice(&row[..16]);
+            reach.extend(row[16..20].iter().map(|v| *v != 0.0));
+            valid.extend(row[20..24].iter().map(|v| *v != 0.0));
+        }
+        let qa = new_array(py, &[n, 4, 4], q)?;
+        let (ra, va) = (by_branch(py, reach, n)?, by_branch(py, valid, n)?);
+        Ok((qa, ra, va).into_pyobject(py)?.into_any())
     }
-    let qa = new_array(py, &[n, 4, 4], q)?;
-    let (ra, va) = (by_branch(py, reach, n)?, by_branch(py, valid, n)?);
-    Ok((qa, ra, va).into_pyobject(py)?.into_any())
 }
 
 /// An (n, 4) bool array of `flags`, n rows of one flag per branch.
@@ -685,34 +682,28 @@ pub fn ik_o4_x4z<'py>(
 target_fn! {
     /// `True` where some branch reaches the tip `position` (m) with `pitch` (rad) inside the
     /// joint limits: bool or (N,) bool.
-    reachable, reachable_flags
-}
-
-fn reachable_flags<'py>(
-    py: Python<'py>,
-    m: &ArmModel,
-    t: &Targets<'_>,
-) -> PyResult<Bound<'py, PyAny>> {
-    let tv = t.view();
-    let buf = row_buffer(t.position.n, 1)?;
-    let out = py.detach(|| {
-        map_rows(buf, |i, o| {
-            o[0] = if ik::reachable(m, &tv.get(i)) {
-                1.0
-            } else {
-                0.0
-            };
-            Ok::<(), ()>(())
-        })
-    });
-    let v = out.unwrap_or_default();
-    if !t.position.batched {
-        return Ok(pyo3::types::PyBool::new(py, v[0] != 0.0)
-            .to_owned()
-            .into_any());
+    reachable, |py, m, t| {
+        let tv = t.view();
+        let buf = row_buffer(t.position.n, 1)?;
+        let out = py.detach(|| {
+            map_rows(buf, |i, o| {
+                o[0] = if ik::reachable(m, &tv.get(i)) {
+                    1.0
+                } else {
+                    0.0
+                };
+                Ok::<(), ()>(())
+            })
+        });
+        let v = out.unwrap_or_default();
+        if !t.position.batched {
+            return Ok(pyo3::types::PyBool::new(py, v[0] != 0.0)
+                .to_owned()
+                .into_any());
+        }
+        let b: Vec<bool> = v.iter().map(|x| *x != 0.0).collect();
+        Ok(Array1::from_vec(b).into_pyarray(py).into_any())
     }
-    let b: Vec<bool> = v.iter().map(|x| *x != 0.0).collect();
-    Ok(Array1::from_vec(b).into_pyarray(py).into_any())
 }
 
 fn circle_from(centre: Option<&Bound<'_, PyAny>>, radius: f64) -> PyResult<Circle> {
