@@ -153,6 +153,32 @@ impl Checker<'_> {
         }
     }
 
+    /// The one of `<key>_<a>` / `<key>_<b>` that is given, with its field name and whether
+    /// it is `a`; `None` for neither; an error for both.
+    fn one_of(
+        &self,
+        at: &str,
+        key: &str,
+        (a, va): (&str, Option<f64>),
+        (b, vb): (&str, Option<f64>),
+    ) -> Result<Option<(String, f64, bool)>, ModelFileError> {
+        match (va, vb) {
+            (Some(_), Some(_)) => Err(self.err(
+                format!("{at}.{key}"),
+                format!("both {key}_{a} and {key}_{b} are given; keep one"),
+            )),
+            (None, None) => Ok(None),
+            (Some(v), None) => {
+                let f = format!("{at}.{key}_{a}");
+                Ok(Some((f.clone(), self.finite(&f, v)?, true)))
+            }
+            (None, Some(v)) => {
+                let f = format!("{at}.{key}_{b}");
+                Ok(Some((f.clone(), self.finite(&f, v)?, false)))
+            }
+        }
+    }
+
     /// Exactly one of `<key>_mm` / `<key>_m`; returns metres.
     fn length(
         &self,
@@ -161,40 +187,27 @@ impl Checker<'_> {
         mm: Option<f64>,
         m: Option<f64>,
     ) -> Result<f64, ModelFileError> {
-        match (mm, m) {
-            (Some(_), Some(_)) => Err(self.err(
-                format!("{at}.{key}"),
-                format!("both {key}_mm and {key}_m are given; keep one"),
-            )),
-            (None, None) => Err(self.err(
+        let Some((f, v, in_mm)) = self.one_of(at, key, ("mm", mm), ("m", m))? else {
+            return Err(self.err(
                 format!("{at}.{key}_mm"),
                 format!("missing; give {key}_mm (millimetres) or {key}_m (metres)"),
-            )),
-            (Some(v), None) => {
-                let f = format!("{at}.{key}_mm");
-                let v = self.finite(&f, v)?;
-                if v != 0.0 && v.abs() < 0.5 {
-                    return Err(self.err(
-                        f,
-                        format!("{v} mm is implausibly small: is it in metres? then write {key}_m"),
-                    ));
-                }
-                Ok(v / 1000.0)
-            }
-            (None, Some(v)) => {
-                let f = format!("{at}.{key}_m");
-                let v = self.finite(&f, v)?;
-                if v.abs() > 2.0 {
-                    return Err(self.err(
-                        f,
-                        format!(
-                            "{v} m is longer than any arm link: is it in millimetres? then write {key}_mm"
-                        ),
-                    ));
-                }
-                Ok(v)
-            }
+            ));
+        };
+        if in_mm && v != 0.0 && v.abs() < 0.5 {
+            return Err(self.err(
+                f,
+                format!("{v} mm is implausibly small: is it in metres? then write {key}_m"),
+            ));
         }
+        if !in_mm && v.abs() > 2.0 {
+            return Err(self.err(
+                f,
+                format!(
+                    "{v} m is longer than any arm link: is it in millimetres? then write {key}_mm"
+                ),
+            ));
+        }
+        Ok(if in_mm { v / 1000.0 } else { v })
     }
 
     /// Exactly one of `<key>_rad` / `<key>_deg` (or neither when `default` is given); returns rad.
@@ -206,37 +219,24 @@ impl Checker<'_> {
         deg: Option<f64>,
         default: Option<f64>,
     ) -> Result<f64, ModelFileError> {
-        match (rad, deg) {
-            (Some(_), Some(_)) => Err(self.err(
-                format!("{at}.{key}"),
-                format!("both {key}_rad and {key}_deg are given; keep one"),
-            )),
-            (None, None) => default.ok_or_else(|| {
+        let Some((f, v, in_rad)) = self.one_of(at, key, ("rad", rad), ("deg", deg))? else {
+            return default.ok_or_else(|| {
                 self.err(
                     format!("{at}.{key}_rad"),
                     format!("missing; give {key}_rad (radians) or {key}_deg (degrees)"),
                 )
-            }),
-            (Some(v), None) => {
-                let f = format!("{at}.{key}_rad");
-                let v = self.finite(&f, v)?;
-                if v.abs() > 2.0 * std::f64::consts::PI + 1e-9 {
-                    return Err(self.err(
-                        f,
-                        format!("{v} rad is more than a full turn: is it in degrees? then write {key}_deg"),
-                    ));
-                }
-                Ok(v)
-            }
-            (None, Some(v)) => {
-                let f = format!("{at}.{key}_deg");
-                let v = self.finite(&f, v)?;
-                if v.abs() > 360.0 {
-                    return Err(self.err(f, format!("{v} deg is more than a full turn")));
-                }
-                Ok(v.to_radians())
-            }
+            });
+        };
+        if in_rad && v.abs() > 2.0 * std::f64::consts::PI + 1e-9 {
+            return Err(self.err(
+                f,
+                format!("{v} rad is more than a full turn: is it in degrees? then write {key}_deg"),
+            ));
         }
+        if !in_rad && v.abs() > 360.0 {
+            return Err(self.err(f, format!("{v} deg is more than a full turn")));
+        }
+        Ok(if in_rad { v } else { v.to_radians() })
     }
 
     fn vec3(&self, field: &str, v: [f64; 3]) -> Result<Vector3<f64>, ModelFileError> {
@@ -426,23 +426,11 @@ pub fn parse_model(text: &str, origin: &str) -> Result<ArmModel, ModelFileError>
         message: e.to_string().trim_end().to_owned(),
     })?;
     let c = Checker { origin };
-    if doc.joint.len() != 4 {
-        return Err(c.err(
-            "joint",
-            format!(
-                "{} [[joint]] tables; the arm has 4 (base to wrist)",
-                doc.joint.len()
-            ),
-        ));
-    }
-    if doc.link.len() != 4 {
-        return Err(c.err(
-            "link",
-            format!(
-                "{} [[link]] tables; the arm has 4 (base to wrist)",
-                doc.link.len()
-            ),
-        ));
+    for (table, n) in [("joint", doc.joint.len()), ("link", doc.link.len())] {
+        if n != 4 {
+            let why = format!("{n} [[{table}]] tables; the arm has 4 (base to wrist)");
+            return Err(c.err(table, why));
+        }
     }
     let mut dh = [DhRow {
         d: 0.0,
@@ -718,35 +706,22 @@ mod tests {
 
     #[test]
     fn wrong_values_are_refused_naming_the_field() {
-        // (from, to, field, words of the reason)
-        for (from, to, field, words) in [
+        // (from, to, field, words of the reason), one case a line
+        #[rustfmt::skip]
+        let cases = [
             ("min_rad = -2.6", "min_rad = 2.7", "joint[1].min", "swap"),
             ("a_mm = 93.0", "a_mm = 0.093", "joint[2].a_mm", "metres"),
-            (
-                "max_rad = 2.6",
-                "max_rad = 150.0",
-                "joint[1].max_rad",
-                "degrees",
-            ),
+            ("max_rad = 2.6", "max_rad = 150.0", "joint[1].max_rad", "degrees"),
             ("mass_kg = 0.06", "mass_kg = nan", "link[1].mass_kg", ""),
-            (
-                "mass_kg = 0.08",
-                "mass_kg = inf",
-                "link[2].mass_kg",
-                "finite",
-            ),
+            ("mass_kg = 0.08", "mass_kg = inf", "link[2].mass_kg", "finite"),
             ("min_rad = -2.2", "min_rad = 2.3", "joint[3].min", "swap"),
-            (
-                "[0.0, -1.0, 0.0]",
-                "[0.0, -2.0, 0.0]",
-                "camera.optical_rotation",
-                "",
-            ),
+            ("[0.0, -1.0, 0.0]", "[0.0, -2.0, 0.0]", "camera.optical_rotation", ""),
             // lengths every command would refuse
             ("a_mm = 93.0", "a_mm = -93.0", "joint[2]", "length a"),
             ("a_mm = 93.0", "a_mm = 0.0", "joint[2]", "length a"),
             ("a_mm = 93.0", "a_mm = 93000000.0", "joint[2]", ""),
-        ] {
+        ];
+        for (from, to, field, words) in cases {
             let (got, reason) = refusal(from, to);
             assert_eq!(got, field, "{to}");
             assert!(reason.contains(words), "{to}: {reason}");
