@@ -38,12 +38,17 @@ $(VENV)/.installed: requirements-dev.txt
 circle: deps-system
 	cargo run --release --bin arm-cli -- circle
 
+# Every Rust stage of `make test` builds with the release profile, so that a clean clone
+# compiles the workspace and its dependencies (and OpenCV's bindings) once for all of them,
+# not once more unoptimised; overflow checks and debug assertions are exercised by the
+# cargo-fuzz builds of `make fuzz-short`. A plain `cargo test` works too (unoptimised).
 lint: deps-system
 	cargo fmt --all -- --check
-	cargo clippy --workspace --all-targets -- -D warnings
+	cargo clippy --release --workspace --all-targets -- -D warnings
 
+# The simulated hour (tests/cli/soak.rs) is `make soak`'s; here it is skipped.
 test-rust: deps-system
-	cargo test --workspace $(addprefix --exclude ,$(CARGO_TEST_EXCLUDE))
+	cargo test --release --workspace $(addprefix --exclude ,$(CARGO_TEST_EXCLUDE)) -- --skip soak
 
 bench-build: deps-system
 	cargo bench --workspace --no-run $(addprefix --exclude ,$(CARGO_TEST_EXCLUDE))
