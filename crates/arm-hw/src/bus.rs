@@ -737,12 +737,14 @@ impl<T: Transport> Bus<T> {
                 }
                 Ok(())
             }
-            GroupRead::Sync => self.sync_read(address, len, ids, out),
-            GroupRead::FastSync => self.fast_sync_read(address, len, ids, out),
+            GroupRead::Sync => self.sync_read_inst(false, address, len, ids, out),
+            GroupRead::FastSync => self.sync_read_inst(true, address, len, ids, out),
         }
     }
 
-    /// Sync read (Protocol 2.0): each servo answers with its own status, in order.
+    /// Sync read (Protocol 2.0): each servo answers with its own status, in order. The
+    /// fast sync read, one packet carrying every servo's block, is
+    /// [`Bus::read_group`] with [`GroupRead::FastSync`] (or [`GroupRead::Auto`]).
     ///
     /// # Errors
     /// As [`Bus::read_group`].
@@ -754,20 +756,6 @@ impl<T: Transport> Bus<T> {
         out: &mut [u8],
     ) -> Result<(), Error> {
         self.sync_read_inst(false, address, len, ids, out)
-    }
-
-    /// Fast sync read (Protocol 2.0): one packet carries every servo's block.
-    ///
-    /// # Errors
-    /// As [`Bus::read_group`].
-    pub fn fast_sync_read(
-        &mut self,
-        address: u16,
-        len: usize,
-        ids: &[u8],
-        out: &mut [u8],
-    ) -> Result<(), Error> {
-        self.sync_read_inst(true, address, len, ids, out)
     }
 
     fn sync_read_inst(

@@ -131,7 +131,7 @@ pub fn examine<T: Transport>(
     }
     latency(&mut bus, cal, &present, opts, &mut r)?;
     if present.iter().all(|&p| p) {
-        let res = loop_rate(&mut bus, cal, &mut r);
+        let res = loop_period(&mut bus, cal).map(|per| judge_loop_rate(per, &mut r));
         soft(res, "loop rate", &mut r)?;
         if opts.torque_checks {
             let res = directions(&mut bus, cal, &mut r);
@@ -450,11 +450,8 @@ fn latency<T: Transport>(
     Ok(())
 }
 
-fn loop_rate<T: Transport>(
-    bus: &mut Bus<T>,
-    cal: &Calibration,
-    r: &mut Report,
-) -> Result<(), ArmError> {
+/// Seconds per control cycle (a goal write and a position read) on `bus`.
+fn loop_period<T: Transport>(bus: &mut Bus<T>, cal: &Calibration) -> Result<f64, ArmError> {
     let roles = cal.joints[0].model.roles();
     let ids = cal.ids();
     let pos = roles.present_position;
@@ -477,7 +474,11 @@ fn loop_rate<T: Transport>(
             crate::bus::GroupRead::Auto,
         )?;
     }
-    let per = (bus.transport().now().saturating_sub(t0)).as_secs_f64() / f64::from(cycles);
+    Ok((bus.transport().now().saturating_sub(t0)).as_secs_f64() / f64::from(cycles))
+}
+
+/// The loop rate of `per` seconds a cycle, and a finding on it.
+fn judge_loop_rate(per: f64, r: &mut Report) {
     r.loop_rate_hz = if per > 0.0 { 1.0 / per } else { f64::INFINITY };
     let rate = r.loop_rate_hz;
     let sev = if rate < 50.0 {
@@ -500,7 +501,6 @@ fn loop_rate<T: Transport>(
             "the circle runs at 100 Hz: fix the latency timer, set return delay 0 (`arm-cli setup`), use 1 Mbps"
         },
     );
-    Ok(())
 }
 
 /// Check each joint's direction against gravity: hold the present pose, compare the

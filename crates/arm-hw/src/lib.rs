@@ -26,32 +26,32 @@
 pub mod protocol;
 pub mod tables;
 
-#[cfg(feature = "std")]
-pub mod arm;
-#[cfg(feature = "std")]
-pub mod bus;
-#[cfg(feature = "std")]
-pub mod calibrate;
-#[cfg(feature = "std")]
-pub mod doctor;
-#[cfg(feature = "std")]
-mod error;
-#[cfg(feature = "std")]
-pub mod health;
-#[cfg(feature = "std")]
-pub mod ports;
-#[cfg(feature = "std")]
-pub mod setup;
-#[cfg(feature = "std")]
-pub mod sim;
-#[cfg(feature = "std")]
-pub mod transport;
+/// Items that need the `std` feature: one `cfg` for them all.
+macro_rules! with_std {
+    ($($item:item)*) => {
+        $(
+            #[cfg(feature = "std")]
+            $item
+        )*
+    };
+}
 
-#[cfg(feature = "std")]
-pub use bus::Bus;
-#[cfg(feature = "std")]
-pub use error::Error;
+with_std! {
+    pub mod arm;
+    pub mod bus;
+    pub mod calibrate;
+    pub mod doctor;
+    mod error;
+    pub mod health;
+    pub mod ports;
+    pub mod setup;
+    pub mod sim;
+    pub mod transport;
+
+    pub use bus::Bus;
+    pub use error::Error;
+    pub use transport::Transport;
+}
+
 pub use protocol::Protocol;
 pub use tables::Model;
-#[cfg(feature = "std")]
-pub use transport::Transport;

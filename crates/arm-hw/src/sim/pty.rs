@@ -42,6 +42,7 @@ pub enum ServeEvent {
 }
 
 /// A simulated bus served on a pseudo-terminal.
+#[derive(Debug)]
 pub struct PtyServer {
     master: PtyMaster,
     // Kept open so that the master never sees a hang-up between clients.
@@ -51,15 +52,6 @@ pub struct PtyServer {
     start: Instant,
     dropped: u64,
     latency_timer_s: f64,
-}
-
-impl std::fmt::Debug for PtyServer {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PtyServer")
-            .field("path", &self.path)
-            .field("bus", &self.bus)
-            .finish_non_exhaustive()
-    }
 }
 
 impl PtyServer {

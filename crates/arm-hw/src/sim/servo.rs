@@ -285,9 +285,15 @@ impl SimServo {
             let te = self.model.roles().torque_enable;
             self.set(&te, 0);
         }
-        if let Model::Xl430W250 = self.model {
+        self.show_alarms();
+    }
+
+    /// Mirror the latched alarms into the Hardware Error Status register (X-series; the
+    /// AX-12A reports them in each status packet only).
+    fn show_alarms(&mut self) {
+        if let Some(reg) = self.model.roles().hardware_error {
             let hw = self.hw_error;
-            self.set(&xl430::HARDWARE_ERROR_STATUS, i32::from(hw));
+            self.set(&reg, i32::from(hw));
         }
     }
 
@@ -708,9 +714,8 @@ impl SimServo {
             self.set(&xl430::PRESENT_PWM, (self.load_fraction * 885.0) as i32);
             self.set(&xl430::VELOCITY_TRAJECTORY, speed);
             self.set(&xl430::POSITION_TRAJECTORY, self.get(&xl430::GOAL_POSITION));
-            let hw = self.hw_error;
-            self.set(&xl430::HARDWARE_ERROR_STATUS, i32::from(hw));
         }
+        self.show_alarms();
     }
 
     /// Temperature, deg C.
