@@ -78,6 +78,17 @@ impl Register {
     }
 }
 
+/// A speed-limit register value in units of `rpm_per_unit` for a limit in rad/s: at least
+/// 1, and 0 (no limit) for a limit of `no_limit_from` units or more.
+fn speed_limit_units(limit_rad_s: f64, rpm_per_unit: f64, no_limit_from: f64) -> i32 {
+    let units = round(limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / rpm_per_unit);
+    if !units.is_finite() || units >= no_limit_from {
+        0
+    } else {
+        (units as i32).max(1)
+    }
+}
+
 macro_rules! table {
     ($(#[$m:meta])* $table:ident { $($(#[$rm:meta])* $konst:ident = ($name:literal, $addr:literal, $size:literal, $acc:ident, $area:ident, $signed:literal, $def:expr, $min:expr, $max:expr)),* $(,)? }) => {
         $( $(#[$rm])* pub const $konst: Register = Register {
@@ -203,12 +214,7 @@ pub mod ax12a {
     /// at or above the no-load speed.
     #[must_use]
     pub fn moving_speed_raw(limit_rad_s: f64) -> i32 {
-        let units = round(limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT);
-        if !units.is_finite() || units >= 1023.0 {
-            0
-        } else {
-            (units as i32).max(1)
-        }
+        super::speed_limit_units(limit_rad_s, RPM_PER_UNIT, 1023.0)
     }
 
     /// A signed load as a fraction of stall torque from a Present Load value.
@@ -402,12 +408,7 @@ pub mod xl430 {
     /// The Profile Velocity value for a speed limit in rad/s (0 = no limit).
     #[must_use]
     pub fn profile_velocity_raw(limit_rad_s: f64) -> i32 {
-        let units = round(limit_rad_s.abs() * 60.0 / core::f64::consts::TAU / RPM_PER_UNIT);
-        if !units.is_finite() || units >= 32767.0 {
-            0
-        } else {
-            (units as i32).max(1)
-        }
+        super::speed_limit_units(limit_rad_s, RPM_PER_UNIT, 32767.0)
     }
 
     /// A signed fraction of stall torque from a Present Load value.

@@ -12,7 +12,7 @@
 
 use super::{
     BROADCAST_ID, BulkReadEntry, BulkWriteEntry, CodecError, Frame, Params, Status,
-    instruction as ins, stuff_step,
+    instruction as ins, out_slice, stuff_step,
 };
 
 /// The status error byte of Protocol 2.0: bit 7 is the hardware alert (read Hardware Error
@@ -76,8 +76,9 @@ pub(super) struct Writer<'b> {
 }
 
 impl Writer<'_> {
+    /// Append one byte as it is (room for the CRC is checked at the end).
     #[inline]
-    fn put(&mut self, b: u8) -> Result<(), CodecError> {
+    fn push(&mut self, b: u8) -> Result<(), CodecError> {
         let available = self.buf.len();
         let slot = self
             .buf
@@ -88,19 +89,17 @@ impl Writer<'_> {
             })?;
         *slot = b;
         self.pos += 1;
+        Ok(())
+    }
+
+    #[inline]
+    fn put(&mut self, b: u8) -> Result<(), CodecError> {
+        self.push(b)?;
         if self.stuff {
             self.m = stuff_step(self.m, b);
             if self.m == 3 {
                 self.m = 0;
-                let slot = self
-                    .buf
-                    .get_mut(self.pos)
-                    .ok_or(CodecError::BufferTooSmall {
-                        needed: self.pos + 3,
-                        available,
-                    })?;
-                *slot = 0xFD;
-                self.pos += 1;
+                self.push(0xFD)?;
             }
         }
         Ok(())
@@ -130,6 +129,16 @@ impl Writer<'_> {
     }
 }
 
+/// Write the header, ID and instruction of a packet of at least `needed` bytes (the
+/// length field is left to the caller).
+fn put_header(buf: &mut [u8], needed: usize, id: u8, inst: u8) -> Result<(), CodecError> {
+    let out = out_slice(buf, needed)?;
+    out[..4].copy_from_slice(&HEADER);
+    out[4] = id;
+    out[7] = inst;
+    Ok(())
+}
+
 pub(super) fn encode_with(
     buf: &mut [u8],
     id: u8,
@@ -138,15 +147,7 @@ pub(super) fn encode_with(
     fill: impl FnOnce(&mut Writer<'_>) -> Result<(), CodecError>,
 ) -> Result<usize, CodecError> {
     check_id(id)?;
-    if buf.len() < OVERHEAD {
-        return Err(CodecError::BufferTooSmall {
-            needed: OVERHEAD,
-            available: buf.len(),
-        });
-    }
-    buf[..4].copy_from_slice(&HEADER);
-    buf[4] = id;
-    buf[7] = inst;
+    put_header(buf, OVERHEAD, id, inst)?;
     let mut w = Writer {
         buf,
         pos: 8,
@@ -485,16 +486,8 @@ impl<'b> FastStatusWriter<'b> {
         let len = 1 + 4 * count + data_total;
         let len16 = u16::try_from(len).map_err(|_| CodecError::TooLong { len, max: 65535 })?;
         let total = 7 + len;
-        if buf.len() < total {
-            return Err(CodecError::BufferTooSmall {
-                needed: total,
-                available: buf.len(),
-            });
-        }
-        buf[..4].copy_from_slice(&HEADER);
-        buf[4] = BROADCAST_ID;
+        put_header(buf, total, BROADCAST_ID, ins::STATUS)?;
         buf[5..7].copy_from_slice(&len16.to_le_bytes());
-        buf[7] = ins::STATUS;
         Ok(FastStatusWriter {
             buf,
             pos: FAST_FIRST_OFFSET,
