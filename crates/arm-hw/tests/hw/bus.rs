@@ -59,16 +59,24 @@ fn missing_servo_is_a_timeout_after_the_retries() {
     assert!(bus.transport().now() - t0 < Duration::from_millis(8));
 }
 
+/// A bus on the simulated course arm with `faults` on its wire.
+fn faulty_course_arm(protocol: Protocol, faults: Faults) -> Bus<SimTransport> {
+    let mut t = SimTransport::course_arm(protocol);
+    t.sim().set_faults(faults);
+    Bus::new(t, protocol)
+}
+
 #[test]
 fn retries_recover_from_a_noisy_wire() {
-    let mut t = SimTransport::course_arm(Protocol::V2);
-    t.sim().set_faults(Faults {
-        drop_byte: 0.01,
-        flip_bit: 0.001,
-        seed: 7,
-        ..Faults::default()
-    });
-    let mut bus = Bus::new(t, Protocol::V2);
+    let mut bus = faulty_course_arm(
+        Protocol::V2,
+        Faults {
+            drop_byte: 0.01,
+            flip_bit: 0.001,
+            seed: 7,
+            ..Faults::default()
+        },
+    );
     let mut ok = 0;
     for k in 0..400 {
         let id = (k % 4) as u8 + 1;
@@ -196,15 +204,16 @@ fn scan_over_baud_rates_and_protocols() {
 
 #[test]
 fn late_and_missing_replies_never_hang() {
-    let mut t = SimTransport::course_arm(Protocol::V1);
-    t.sim().set_faults(Faults {
-        late_reply: 0.05,
-        missing_reply: 0.05,
-        late_by_s: 0.004,
-        seed: 11,
-        ..Faults::default()
-    });
-    let mut bus = Bus::new(t, Protocol::V1);
+    let mut bus = faulty_course_arm(
+        Protocol::V1,
+        Faults {
+            late_reply: 0.05,
+            missing_reply: 0.05,
+            late_by_s: 0.004,
+            seed: 11,
+            ..Faults::default()
+        },
+    );
     let t0 = bus.transport().now();
     let mut failures = 0;
     for k in 0..2000 {

@@ -62,21 +62,10 @@ fn factory_fresh_servos_are_set_up_once_and_a_second_run_writes_nothing() {
             assert_eq!(s.get(&roles.max_position), t.max_ticks);
         }
         assert!(writes >= 4 * 3, "{model}: only {writes} writes");
-        let before: Vec<u32> = t
-            .sim_ref()
-            .servos()
-            .iter()
-            .map(|s| s.eeprom_writes_total())
-            .collect();
+        let before = eeprom_writes(t.sim_ref());
         let (t2, again) = set_up_all(t, &cal);
         assert_eq!(again, 0, "{model}: the second run wrote");
-        let after: Vec<u32> = t2
-            .sim_ref()
-            .servos()
-            .iter()
-            .map(|s| s.eeprom_writes_total())
-            .collect();
-        assert_eq!(before, after);
+        assert_eq!(before, eeprom_writes(t2.sim_ref()));
         // The set-up servos make the course arm.
         let mut t2 = t2;
         t2.sim().plug_only(None);
@@ -365,9 +354,8 @@ fn an_overload_is_recovered_in_one_call_without_an_arm() {
 }
 
 /// Every EEPROM write the simulated servos have taken, per servo.
-fn eeprom_writes(arm: &mut Arm<SimTransport>) -> Vec<u32> {
-    arm.sim()
-        .servos()
+fn eeprom_writes(sim: &ServoBus) -> Vec<u32> {
+    sim.servos()
         .iter()
         .map(|s| s.eeprom_writes_total())
         .collect()
@@ -394,7 +382,7 @@ fn set_up_arm(protocol: Protocol) -> Arm<SimTransport> {
 fn a_run_on_a_set_up_arm_writes_no_eeprom_and_a_mismatch_is_reported_not_written() {
     for protocol in [Protocol::V1, Protocol::V2] {
         let mut arm = set_up_arm(protocol);
-        let before = eeprom_writes(&mut arm);
+        let before = eeprom_writes(arm.sim());
         assert!(
             before.iter().all(|&n| n > 0),
             "{protocol}: set up {before:?}"
@@ -407,7 +395,7 @@ fn a_run_on_a_set_up_arm_writes_no_eeprom_and_a_mismatch_is_reported_not_written
         arm.release(true, OnAlarm::ServoOff).unwrap();
         arm.torque_on().unwrap();
         assert_eq!(
-            eeprom_writes(&mut arm),
+            eeprom_writes(arm.sim()),
             before,
             "{protocol}: a run wrote EEPROM"
         );
@@ -423,7 +411,7 @@ fn a_run_on_a_set_up_arm_writes_no_eeprom_and_a_mismatch_is_reported_not_written
         let mut arm = Arm::new(Bus::new(t, protocol), cal.clone()).unwrap();
         arm.torque_on().unwrap();
         assert_eq!(
-            eeprom_writes(&mut arm),
+            eeprom_writes(arm.sim()),
             before,
             "{protocol}: torque on wrote EEPROM"
         );
@@ -446,7 +434,7 @@ fn a_run_on_a_set_up_arm_writes_no_eeprom_and_a_mismatch_is_reported_not_written
         // With consent: written once, then nothing differs.
         arm.torque_off().unwrap();
         arm.write_servo_limits().unwrap();
-        let after = eeprom_writes(&mut arm);
+        let after = eeprom_writes(arm.sim());
         assert_eq!(after[0], before[0] + 1, "{protocol}: {after:?}");
         assert_eq!(after[1..], before[1..]);
         assert!(arm.servo_limit_differences().unwrap().is_empty());

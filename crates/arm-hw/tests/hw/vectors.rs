@@ -1,10 +1,17 @@
 //! The e-manual packet vectors of ../shared/vectors/dynamixel.json.
 
 use arm_hw::protocol::{
-    BulkReadEntry, BulkWriteEntry, Instruction, Protocol, decode_instruction, v1, v2,
+    BulkReadEntry, BulkWriteEntry, CodecError, Instruction, Protocol, decode_instruction, v1, v2,
 };
 
 use crate::common::{hex, vector, vectors};
+
+/// The packet `encode` writes.
+fn encoded(encode: impl FnOnce(&mut [u8]) -> Result<usize, CodecError>) -> Vec<u8> {
+    let mut b = [0u8; 64];
+    let n = encode(&mut b).unwrap();
+    b[..n].to_vec()
+}
 
 #[test]
 fn crc16_check_value() {
@@ -17,24 +24,20 @@ fn crc16_check_value() {
 #[test]
 fn protocol2_instructions_encode_as_the_manual() {
     let v = vectors();
-    let mut b = [0u8; 64];
-    let n = v2::encode_ping(&mut b, 1).unwrap();
-    assert_eq!(&b[..n], &vector(&v, "protocol2", "ping_id1")[..]);
-    let n = v2::encode_read(&mut b, 1, 132, 4).unwrap();
+    let manual = |name| vector(&v, "protocol2", name);
+    assert_eq!(encoded(|b| v2::encode_ping(b, 1)), manual("ping_id1"));
     assert_eq!(
-        &b[..n],
-        &vector(&v, "protocol2", "read_id1_addr132_len4")[..]
+        encoded(|b| v2::encode_read(b, 1, 132, 4)),
+        manual("read_id1_addr132_len4")
     );
     let data = [150u32.to_le_bytes(), 170u32.to_le_bytes()].concat();
-    let n = v2::encode_sync_write(&mut b, 116, 4, &[1, 2], &data).unwrap();
     assert_eq!(
-        &b[..n],
-        &vector(&v, "protocol2", "sync_write_addr116_len4_id1_150_id2_170")[..]
+        encoded(|b| v2::encode_sync_write(b, 116, 4, &[1, 2], &data)),
+        manual("sync_write_addr116_len4_id1_150_id2_170")
     );
-    let n = v2::encode_write(&mut b, 1, 116, &[0xFF, 0xFF, 0xFD, 0x00]).unwrap();
     assert_eq!(
-        &b[..n],
-        &vector(&v, "protocol2", "write_id1_addr116_data_FFFFFD00_stuffed")[..]
+        encoded(|b| v2::encode_write(b, 1, 116, &[0xFF, 0xFF, 0xFD, 0x00])),
+        manual("write_id1_addr116_data_FFFFFD00_stuffed")
     );
 }
 
@@ -51,9 +54,10 @@ fn protocol2_status_packets_decode() {
     let d = s.params.as_slice().unwrap();
     assert_eq!(u32::from_le_bytes([d[0], d[1], d[2], d[3]]), 166);
     // Our own status encoder produces the same bytes.
-    let mut b = [0u8; 32];
-    let n = v2::encode_status(&mut b, 1, 0, &166u32.to_le_bytes()).unwrap();
-    assert_eq!(&b[..n], &p[..]);
+    assert_eq!(
+        encoded(|b| v2::encode_status(b, 1, 0, &166u32.to_le_bytes())),
+        p
+    );
 }
 
 #[test]
@@ -73,9 +77,10 @@ fn stuffed_write_decodes_to_the_original_data() {
 #[test]
 fn protocol1_ping_and_status() {
     let v = vectors();
-    let mut b = [0u8; 16];
-    let n = v1::encode_ping(&mut b, 1).unwrap();
-    assert_eq!(&b[..n], &vector(&v, "protocol1", "ping_id1")[..]);
+    assert_eq!(
+        encoded(|b| v1::encode_ping(b, 1)),
+        vector(&v, "protocol1", "ping_id1")
+    );
     let p = vector(&v, "protocol1", "ping_status_id1");
     let (s, n) = v1::decode_status(&p).unwrap();
     assert_eq!((s.id, s.error, s.params.len(), n), (1, 0, 0, p.len()));
@@ -171,9 +176,7 @@ fn bulk_read_as_the_manual() {
         },
     ];
     let request = hex(BULK_READ);
-    let mut b = [0u8; 64];
-    let n = v2::encode_bulk_read(&mut b, &entries).unwrap();
-    assert_eq!(&b[..n], &request[..]);
+    assert_eq!(encoded(|b| v2::encode_bulk_read(b, &entries)), request);
     let mut scratch = [0u8; 16];
     let Instruction::BulkRead(r) = decoded(&request, &mut scratch) else {
         panic!("not a bulk read");
@@ -213,14 +216,13 @@ fn fast_bulk_read_as_the_manual() {
             len: 1,
         },
     ];
-    let mut b = [0u8; 64];
-    let n = v2::encode_fast_bulk_read(&mut b, &entries).unwrap();
+    let packet = encoded(|b| v2::encode_fast_bulk_read(b, &entries));
     // The manual prints the Fast Sync Read example's CRC (20 F2) under this packet too; the
     // bytes before the CRC are as printed.
     let request = hex(FAST_BULK_READ);
-    assert_eq!(&b[..n - 2], &request[..]);
-    match instruction_of(&b[..n]) {
-        (again, 0x9A) => assert_eq!(again, &b[..n]),
+    assert_eq!(&packet[..packet.len() - 2], &request[..]);
+    match instruction_of(&packet) {
+        (again, 0x9A) => assert_eq!(again, packet),
         other => panic!("{other:?}"),
     }
     let reply = hex(FAST_BULK_READ_REPLY);
@@ -246,7 +248,6 @@ fn fast_bulk_read_as_the_manual() {
 #[test]
 fn bulk_write_as_the_manual() {
     let request = hex(BULK_WRITE);
-    let mut b = [0u8; 64];
     let entries = [
         BulkWriteEntry {
             id: 1,
@@ -259,8 +260,7 @@ fn bulk_write_as_the_manual() {
             data: &[80],
         },
     ];
-    let n = v2::encode_bulk_write(&mut b, &entries).unwrap();
-    assert_eq!(&b[..n], &request[..]);
+    assert_eq!(encoded(|b| v2::encode_bulk_write(b, &entries)), request);
     let mut scratch = [0u8; 16];
     let Instruction::BulkWrite(w) = decoded(&request, &mut scratch) else {
         panic!("not a bulk write");
