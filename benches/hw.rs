@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use arm_core::Joints;
 use arm_hw::arm::Arm;
-use arm_hw::protocol::{Protocol, v1, v2};
+use arm_hw::protocol::{CodecError, Frame, Protocol, v1, v2};
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -23,45 +23,39 @@ fn goals(n: usize, bytes: usize) -> Vec<Vec<u8>> {
         .collect()
 }
 
-fn codecs(c: &mut Criterion) {
+/// The encoding of a 4-servo sync write in `protocol` ("v1" or "v2"), a different entry
+/// of `goals` each call, and its decoding.
+fn sync_write(
+    c: &mut Criterion,
+    protocol: &str,
+    goals: &[Vec<u8>],
+    encode: impl Fn(&mut [u8], &[u8]) -> Result<usize, CodecError>,
+    decode: impl Fn(&[u8]) -> Result<(Frame<'_>, usize), CodecError>,
+) {
     let mut buf = [0u8; 64];
-    let g1 = goals(256, 2);
-    let g2 = goals(256, 4);
     let mut k = 0usize;
-    c.bench_function("v1 encode sync write 4 servos", |b| {
+    c.bench_function(&format!("{protocol} encode sync write 4 servos"), |b| {
         b.iter(|| {
             k = (k + 1) & 255;
-            black_box(
-                v1::encode_sync_write(&mut buf, 30, 2, black_box(&IDS), black_box(&g1[k]))
-                    .expect("encodes"),
-            )
+            black_box(encode(&mut buf, black_box(&goals[k])).expect("encodes"))
         })
     });
-    c.bench_function("v2 encode sync write 4 servos", |b| {
+    let mut packet = [0u8; 64];
+    let n = encode(&mut packet, &goals[0]).expect("the sync write encodes");
+    c.bench_function(&format!("{protocol} decode sync write 4 servos"), |b| {
         b.iter(|| {
-            k = (k + 1) & 255;
-            black_box(
-                v2::encode_sync_write(&mut buf, 116, 4, black_box(&IDS), black_box(&g2[k]))
-                    .expect("encodes"),
-            )
-        })
-    });
-    let mut sw1 = [0u8; 64];
-    let n1 = v1::encode_sync_write(&mut sw1, 30, 2, &IDS, &g1[0]).expect("v1 sync write encodes");
-    c.bench_function("v1 decode sync write 4 servos", |b| {
-        b.iter(|| {
-            let (f, n) = v1::decode_frame(black_box(&sw1[..n1])).expect("decodes");
+            let (f, n) = decode(black_box(&packet[..n])).expect("decodes");
             black_box((f.params.len(), n))
         })
     });
-    let mut sw2 = [0u8; 64];
-    let n2 = v2::encode_sync_write(&mut sw2, 116, 4, &IDS, &g2[0]).expect("v2 sync write encodes");
-    c.bench_function("v2 decode sync write 4 servos", |b| {
-        b.iter(|| {
-            let (f, n) = v2::decode_frame(black_box(&sw2[..n2])).expect("decodes");
-            black_box((f.params.len(), n))
-        })
-    });
+}
+
+fn codecs(c: &mut Criterion) {
+    let encode_v1 = |b: &mut [u8], g: &[u8]| v1::encode_sync_write(b, 30, 2, black_box(&IDS), g);
+    sync_write(c, "v1", &goals(256, 2), encode_v1, v1::decode_frame);
+    let encode_v2 = |b: &mut [u8], g: &[u8]| v2::encode_sync_write(b, 116, 4, black_box(&IDS), g);
+    sync_write(c, "v2", &goals(256, 4), encode_v2, v2::decode_frame);
+    let mut buf = [0u8; 64];
     let mut st1 = [0u8; 16];
     let m1 = v1::encode_status(&mut st1, 3, 0, &[0x00, 0x02]).expect("v1 status encodes");
     c.bench_function("v1 encode status", |b| {
