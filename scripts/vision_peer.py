@@ -13,8 +13,14 @@ Same steps and defaults as `arm_vision::detect` with the colour model
    (max channel, blurred sigma 1.5) removed, opening, distance transform (L2, 5x5);
 5. size prior: radius = median height of the distance-transform peaks of all regions;
 6. peaks higher than half a radius, >= 1.5 radii apart (highest first); regions smaller
-   than 0.35 of a candy dropped; each pixel of a region to its nearest peak; one candy
-   (centroid, area) per part.
+   than 0.35 of a candy dropped;
+7. typical candy: the median pixel count of the regions (every colour) with one peak;
+   while the largest part of a region (its pixels nearest to one peak) is >= 1.5 typical
+   candies and elongated (major / minor standard deviation >= 1.4), it is split in two
+   by 2-means;
+8. while two or more peaks are left, the peak whose part is least of the region's colour
+   is dropped if under 0.65 of it (the paper in the gap between four candies);
+9. each pixel of a region to its nearest peak; one candy (centroid, area) per part.
 
 Not part of `make test`. Needs `pip install opencv-python numpy`.
 
@@ -44,6 +50,9 @@ LIGHT_FLOOR = 0.75
 OPEN_PX = 5
 MIN_AREA = 300.0
 SEP = 1.5
+SPLIT_AREA = 1.5
+SPLIT_ELONGATION = 1.4
+MIN_PART_COLOUR = 0.65
 BLUR = 1.5
 BITS = 6
 BACKGROUND = [[220, 220, 220], [180, 180, 180], [140, 140, 140], [100, 100, 100], [75, 75, 75], [94, 121, 115]]
@@ -53,7 +62,7 @@ CLASSES = [
     ("orange", [[7, 59, 180], [10, 98, 246]], 0.75),
     ("yellow", [[13, 150, 181], [21, 202, 246]], 0.75),
     ("green", [[9, 102, 13], [31, 142, 39]], 0.75),
-    ("purple", [[9, 7, 19], [90, 26, 78]], 0.5),
+    ("purple", [[9, 7, 19], [48, 54, 59], [90, 26, 78]], 0.5),
     ("blue", [[181, 65, 21]], 0.75),
     ("pink", [[168, 116, 246]], 0.75),
     ("brown", [[40, 60, 75]], 0.5),
@@ -120,6 +129,8 @@ def regions(labels, bright):
             roi = np.zeros((bh + 4, bw + 4), np.uint8)
             cv2.drawContours(roi, [c], 0, 255, cv2.FILLED, offset=(2 - x, 2 - y))
             core = roi.copy()
+            own = np.zeros(roi.shape, bool)
+            own[2:-2, 2:-2] = labels[y : y + bh, x : x + bw] == i + 1
             if cut > 0:
                 br = np.zeros(roi.shape, np.uint8)
                 br[2:-2, 2:-2] = bright[y : y + bh, x : x + bw]
@@ -129,7 +140,7 @@ def regions(labels, bright):
                 core = cv2.morphologyEx(core, cv2.MORPH_OPEN, K_OPEN)
             dt = cv2.distanceTransform(core, cv2.DIST_L2, 5)
             cen = (mo["m10"] / mo["m00"], mo["m01"] / mo["m00"]) if area > 0 else (x, y)
-            out.append({"name": name, "area": area, "roi": roi, "dt": dt, "max": float(dt.max()), "off": (x - 2, y - 2), "cen": cen})
+            out.append({"name": name, "area": area, "roi": roi, "dt": dt, "max": float(dt.max()), "off": (x - 2, y - 2), "cen": cen, "own": own})
     return out
 
 
@@ -159,6 +170,67 @@ def peaks(dt, r):
     return acc
 
 
+def typical_area(regs, fallback):
+    one = [np.count_nonzero(g["roi"]) for g in regs if len(g["pk"]) == 1]
+    if len(one) >= 3:
+        return float(np.sort(one)[len(one) // 2])
+    per = np.sort([np.count_nonzero(g["roi"]) / len(g["pk"]) for g in regs if g["pk"]])
+    return float(per[len(per) // 2]) if len(per) else fallback
+
+
+def owners(pts, pk):
+    p = np.array(pk, np.float64)
+    return np.argmin(((pts[:, None, :] - p[None]) ** 2).sum(2), 1)
+
+
+def elongation(sel):
+    if len(sel) < 3:
+        return 1.0
+    ev = np.linalg.eigvalsh(np.cov(sel.T, bias=True))
+    return float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
+
+
+def two_means(sel):
+    m = sel.mean(0)
+    c = np.array([m, sel[int(np.argmax(((sel - m) ** 2).sum(1)))]])
+    for _ in range(10):
+        own = np.argmin(((sel[:, None, :] - c[None]) ** 2).sum(2), 1)
+        for j in range(2):
+            if (own == j).any():
+                c[j] = sel[own == j].mean(0)
+    return [(int(round(x)), int(round(y))) for x, y in c]
+
+
+def refine(g, pts, typical):
+    pk = list(g["pk"])
+    if len(pts) >= SPLIT_AREA * typical:
+        if not pk:
+            pk = [(int(round(g["cen"][0] - g["off"][0])), int(round(g["cen"][1] - g["off"][1])))]
+        for _ in range(int(min(np.ceil(len(pts) / max(typical, 1.0)), 256))):
+            own = owners(pts, pk)
+            cnt = np.bincount(own, minlength=len(pk))
+            split = None
+            for j in sorted(range(len(pk)), key=lambda j: -cnt[j]):
+                if cnt[j] < SPLIT_AREA * typical:
+                    break
+                if elongation(pts[own == j]) >= SPLIT_ELONGATION:
+                    split = j
+                    break
+            if split is None:
+                break
+            sel = pts[own == split]
+            pk = pk[:split] + pk[split + 1 :] + two_means(sel)
+    mine = g["own"][pts[:, 1].astype(int), pts[:, 0].astype(int)]
+    while len(pk) >= 2:
+        own = owners(pts, pk)
+        frac = np.bincount(own, weights=mine, minlength=len(pk)) / np.maximum(np.bincount(own, minlength=len(pk)), 1)
+        k = int(np.argmin(frac))
+        if frac[k] >= MIN_PART_COLOUR:
+            break
+        del pk[k]
+    return pk
+
+
 def detect(bgr, wanted=None):
     labels, bright = classify(bgr)
     regs = regions(labels, bright)
@@ -166,19 +238,21 @@ def detect(bgr, wanted=None):
     if r is None:
         return []
     single = np.pi * r * r
+    regs = [g for g in regs if g["area"] >= 0.35 * single]
+    for g in regs:
+        g["pk"] = peaks(g["dt"], r)
+    typical = typical_area(regs, single)
     blobs = []
     for g in regs:
         if wanted and g["name"] not in wanted:
             continue
-        if g["area"] < 0.35 * single:
-            continue
-        pk = peaks(g["dt"], r)
+        ys, xs = np.nonzero(g["roi"])
+        pts = np.stack([xs, ys], 1).astype(np.float64)
+        pk = refine(g, pts, typical)
         if len(pk) < 2:
             blobs.append({"colour": g["name"], "centroid_px": g["cen"], "area_px": g["area"]})
             continue
-        ys, xs = np.nonzero(g["roi"])
-        p = np.array(pk, np.int64)
-        owner = np.argmin((xs[:, None] - p[None, :, 0]) ** 2 + (ys[:, None] - p[None, :, 1]) ** 2, axis=1)
+        owner = owners(pts, pk)
         for k in range(len(pk)):
             part = np.zeros_like(g["roi"])
             part[ys[owner == k], xs[owner == k]] = 255

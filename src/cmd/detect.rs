@@ -322,7 +322,10 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
     }
     let mut out = String::new();
     let (mut red_exact, mut red_n, mut within) = (0, 0, 0);
-    for r in &rows {
+    // Per half (every second photo by name, from the first / from the second): the
+    // built-in model and settings were fitted on the first half only.
+    let mut halves = [[0usize; 3]; 2];
+    for (i, r) in rows.iter().enumerate() {
         write!(out, "{:20}", r.photo)?;
         let mut all_ok = true;
         for (c, got, want) in &r.counts {
@@ -332,10 +335,28 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
             if *c == CandyColour::Red {
                 red_n += 1;
                 red_exact += usize::from(got == want);
+                halves[i % 2][0] += 1;
+                halves[i % 2][1] += usize::from(got == want);
             }
         }
         within += usize::from(all_ok);
+        halves[i % 2][2] += usize::from(all_ok);
         out.push('\n');
+    }
+    if rows.len() >= 2 {
+        let [a, b] = halves;
+        writeln!(
+            out,
+            "every second photo by name from the first: red exact {} of {}, every colour within one {} of {}; from the second: {} of {}, {} of {}",
+            a[1],
+            a[0],
+            a[2],
+            rows.len().div_ceil(2),
+            b[1],
+            b[0],
+            b[2],
+            rows.len() / 2
+        )?;
     }
     writeln!(
         out,

@@ -19,9 +19,28 @@
 //! brightness are cut, the distance transform of what is left gives peaks (higher than
 //! half a radius, at least `peak_separation` radii apart, highest first), one candy per
 //! peak, and every pixel of the region goes to the nearest peak, so that each candy gets
-//! its own centroid and area. With the default settings (every colour of the lab model):
-//! red exact on 91 of 100 photos (47 of the fitting half, 44 held out), every colour
-//! within one on 89 (45 and 44).
+//! its own centroid and area. With these steps alone (every colour of the lab model): red
+//! exact on 91 of 100 photos (47 of the fitting half, 44 held out), every colour within
+//! one on 89 (45 and 44).
+//!
+//! **Peaks checked against the size and the colour** (issue 13). The misses were a pair of
+//! candies pressed so closely that no shadow line parts them (one peak for two, often at
+//! the end of a column) and peaks on the paper seen in the gap between four candies (the
+//! region is filled inside its outline). The typical candy of the image is the median
+//! pixel count of the regions of every colour that have one peak (over all 100 photos,
+//! one-peak regions that are one candy measure 0.5..1.3 of it, mostly 0.8..1.2, with an
+//! elongation below 1.7; the six merged pairs 1.6..1.9, elongation 2.0..2.5). Then, per
+//! region:
+//! while its largest part (the pixels nearest to one peak) covers at least
+//! `split_area` = 1.5 typical candies and is elongated (major / minor standard deviation
+//! at least `split_elongation` = 1.4; 1 for a disc, sqrt 5 for two touching discs), it is
+//! split in two by 2-means of its pixels; a part of a packed group takes its share of the
+//! gaps (up to about 4 / pi of a candy) but stays round. Then, while two or more peaks are
+//! left, a peak whose part is less than `min_part_colour` = 0.65 of the region's colour is
+//! dropped (real candies' parts are 0.7..1, logos and highlights included; gap peaks
+//! 0.47..0.59). The three values were chosen on the fitting half only (red exact 49/50 at
+//! 1.5 and 0.65; the plateau of `min_part_colour` is 0.6..0.7, 0.75 loses 3 photos). Red
+//! exact on 98 of 100 (49 fitting, 49 held out), every colour within one on 95 (48, 47).
 
 use opencv::core::{self as cvcore, Mat, Point, Rect, Scalar, Vector};
 use opencv::imgproc;
@@ -124,18 +143,40 @@ pub(crate) fn find(
         }
     };
     let single = std::f64::consts::PI * radius * radius;
+    // Peaks of every region (also of colours not reported): the regions with one peak
+    // give the typical area of one candy.
+    let mut kept = Vec::with_capacity(regions.len());
+    for reg in regions {
+        if reg.shape.area < 0.35 * single {
+            if wanted(reg.class) {
+                rejected.push(reg.shape.contour);
+            }
+            continue;
+        }
+        let p = peaks(&reg.dt, radius, params.peak_separation)?;
+        kept.push((reg, p));
+    }
+    let typical = if params.candy_area_px > 0.0 {
+        params.candy_area_px
+    } else {
+        typical_area(&kept, single)?
+    };
     let mut out = Vec::new();
     #[allow(clippy::cast_possible_truncation, reason = "a few thousand regions")]
-    for (g, reg) in regions.into_iter().enumerate() {
+    for (g, (reg, mut peaks)) in kept.into_iter().enumerate() {
         if !wanted(reg.class) {
             continue;
         }
-        if reg.shape.area < 0.35 * single {
-            rejected.push(reg.shape.contour);
-            continue;
-        }
         let colour = Some(model.classes[reg.class].colour);
-        let peaks = peaks(&reg.dt, radius, params.peak_separation)?;
+        if params.split_area > 0.0 || params.min_part_colour > 0.0 {
+            let px = pixels_of(&reg, &labels, w, h)?;
+            if params.split_area > 0.0 {
+                peaks = split_large_parts(&reg, &px, peaks, typical, params);
+            }
+            if params.min_part_colour > 0.0 {
+                peaks = drop_paper_peaks(&px, peaks, params.min_part_colour);
+            }
+        }
         if peaks.len() < 2 {
             out.push(Found {
                 shape: reg.shape,
@@ -157,6 +198,256 @@ pub(crate) fn find(
         }
     }
     Ok((out, rejected))
+}
+
+/// One pixel of a region's filled mask: ROI coordinates and whether it is of the
+/// region's colour (not a logo, highlight or paper seen between candies).
+#[derive(Clone, Copy)]
+struct Px {
+    x: f64,
+    y: f64,
+    own: bool,
+}
+
+/// The pixels of a region's filled mask.
+fn pixels_of(reg: &Region, labels: &[u8], w: i32, h: i32) -> Result<Vec<Px>> {
+    let roi = &reg.roi;
+    let (ox, oy) = (reg.shape.bbox.x - PAD, reg.shape.bbox.y - PAD);
+    let want = reg.class + 1;
+    let mut px = Vec::new();
+    for y in 0..roi.rows() {
+        for (x, &v) in roi.at_row::<u8>(y)?.iter().enumerate() {
+            if v == 0 {
+                continue;
+            }
+            #[allow(
+                clippy::cast_possible_truncation,
+                clippy::cast_possible_wrap,
+                reason = "ROI px"
+            )]
+            let xi = x as i32;
+            let (fx, fy) = (xi + ox, y + oy);
+            let own = fx >= 0
+                && fy >= 0
+                && fx < w
+                && fy < h
+                && usize::try_from(fy * w + fx)
+                    .ok()
+                    .and_then(|i| labels.get(i))
+                    .is_some_and(|&l| usize::from(l) == want);
+            px.push(Px {
+                x: f64::from(xi),
+                y: f64::from(y),
+                own,
+            });
+        }
+    }
+    Ok(px)
+}
+
+/// Each pixel's nearest peak.
+fn owners(px: &[Px], peaks: &[(i32, i32)]) -> Vec<usize> {
+    let centres: Vec<(f64, f64)> = peaks
+        .iter()
+        .map(|&(x, y)| (f64::from(x), f64::from(y)))
+        .collect();
+    px.iter().map(|p| nearest(&centres, p.x, p.y)).collect()
+}
+
+/// Drops the peaks whose part (the pixels nearest to them) is less than `min_own` of
+/// the region's colour, worst first, while two or more are left: a peak in the gap
+/// between four candies (paper and shadow, filled in with the region) is no candy.
+#[allow(clippy::cast_precision_loss, reason = "pixel counts")]
+fn drop_paper_peaks(px: &[Px], mut peaks: Vec<(i32, i32)>, min_own: f64) -> Vec<(i32, i32)> {
+    while peaks.len() >= 2 {
+        let owner = owners(px, &peaks);
+        let mut n = vec![(0usize, 0usize); peaks.len()];
+        for (p, &o) in px.iter().zip(&owner) {
+            n[o].0 += 1;
+            n[o].1 += usize::from(p.own);
+        }
+        let worst = n
+            .iter()
+            .enumerate()
+            .map(|(k, &(all, own))| (k, own as f64 / all.max(1) as f64))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        match worst {
+            Some((k, f)) if f < min_own => {
+                peaks.remove(k);
+            }
+            _ => break,
+        }
+    }
+    peaks
+}
+
+/// The typical area of one candy in this image, px: the median pixel count of the
+/// regions with one peak (of every colour); with fewer than three such regions, the
+/// median area per peak; with no peak at all, `fallback`.
+#[allow(clippy::cast_precision_loss, reason = "pixel counts")]
+fn typical_area(regions: &[(Region, Vec<(i32, i32)>)], fallback: f64) -> Result<f64> {
+    let mut one = Vec::new();
+    let mut per = Vec::new();
+    for (reg, p) in regions {
+        if p.is_empty() {
+            continue;
+        }
+        let n = cvcore::count_non_zero(&reg.roi)? as f64;
+        if p.len() == 1 {
+            one.push(n);
+        }
+        per.push(n / p.len() as f64);
+    }
+    let m = if one.len() >= 3 {
+        median(&mut one)
+    } else {
+        median(&mut per)
+    };
+    Ok(m.unwrap_or(fallback))
+}
+
+/// Index of the nearest centre.
+fn nearest(centres: &[(f64, f64)], x: f64, y: f64) -> usize {
+    let mut best = 0;
+    let mut best_d = f64::INFINITY;
+    for (k, &(u, v)) in centres.iter().enumerate() {
+        let d = (x - u).powi(2) + (y - v).powi(2);
+        if d < best_d {
+            best_d = d;
+            best = k;
+        }
+    }
+    best
+}
+
+/// Ratio of the standard deviations along the major and the minor axis of `pts` (1 for
+/// a disc, about 2.2 for two touching discs).
+#[allow(clippy::cast_precision_loss, reason = "pixel counts")]
+fn elongation(pts: &[(f64, f64)]) -> f64 {
+    let n = pts.len() as f64;
+    if n < 3.0 {
+        return 1.0;
+    }
+    let (mx, my) = pts
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for &(x, y) in pts {
+        sxx += (x - mx) * (x - mx) / n;
+        syy += (y - my) * (y - my) / n;
+        sxy += (x - mx) * (y - my) / n;
+    }
+    let tr = 0.5 * (sxx + syy);
+    let det = (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+    let (big, small) = (tr + det, (tr - det).max(1e-9));
+    (big / small).sqrt()
+}
+
+/// Two centres of `pts` by k-means (Lloyd, started at the mean and the pixel farthest
+/// from it).
+#[allow(clippy::cast_precision_loss, reason = "pixel counts")]
+fn two_means(pts: &[(f64, f64)]) -> [(f64, f64); 2] {
+    let n = pts.len().max(1) as f64;
+    let m = pts
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let far = pts
+        .iter()
+        .copied()
+        .max_by(|a, b| {
+            let da = (a.0 - m.0).powi(2) + (a.1 - m.1).powi(2);
+            let db = (b.0 - m.0).powi(2) + (b.1 - m.1).powi(2);
+            da.total_cmp(&db)
+        })
+        .unwrap_or(m);
+    let mut c = [m, far];
+    for _ in 0..10 {
+        let mut acc = [(0.0, 0.0, 0usize); 2];
+        for &(x, y) in pts {
+            let k = nearest(&c, x, y);
+            acc[k].0 += x;
+            acc[k].1 += y;
+            acc[k].2 += 1;
+        }
+        for (ck, a) in c.iter_mut().zip(acc) {
+            if a.2 > 0 {
+                *ck = (a.0 / a.2 as f64, a.1 / a.2 as f64);
+            }
+        }
+    }
+    c
+}
+
+/// Where the peaks are too few: while the largest part of the region (its pixels nearest
+/// to one peak) that covers at least `split_area` typical candies is elongated (at least
+/// `split_elongation`, see [`elongation`]), it is replaced by two parts (k-means of its
+/// pixels). Candies touching so closely that the shadow between them is not cut leave one
+/// peak for two; a single candy, alone or in a packed group, stays round and near the
+/// typical area.
+fn split_large_parts(
+    reg: &Region,
+    px: &[Px],
+    mut peaks: Vec<(i32, i32)>,
+    typical: f64,
+    params: &DetectorParams,
+) -> Vec<(i32, i32)> {
+    #[allow(clippy::cast_precision_loss, reason = "pixel counts")]
+    let total = px.len() as f64;
+    if total < params.split_area * typical {
+        return peaks;
+    }
+    if peaks.is_empty() {
+        // A region without a peak (e.g. a thin crescent): its centroid in ROI px.
+        #[allow(clippy::cast_possible_truncation, reason = "ROI px")]
+        peaks.push((
+            (reg.shape.centroid.x - f64::from(reg.shape.bbox.x - PAD)).round() as i32,
+            (reg.shape.centroid.y - f64::from(reg.shape.bbox.y - PAD)).round() as i32,
+        ));
+    }
+    // At most one split per typical candy of the region.
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "bounded"
+    )]
+    let rounds = (total / typical.max(1.0)).ceil().min(256.0) as usize;
+    for _ in 0..rounds {
+        let owner = owners(px, &peaks);
+        let mut count = vec![0usize; peaks.len()];
+        for &o in &owner {
+            count[o] += 1;
+        }
+        let mut order: Vec<usize> = (0..peaks.len()).collect();
+        order.sort_by(|&a, &b| count[b].cmp(&count[a]));
+        let mut split = None;
+        for j in order {
+            #[allow(clippy::cast_precision_loss, reason = "pixel counts")]
+            if (count[j] as f64) < params.split_area * typical {
+                break;
+            }
+            let part: Vec<(f64, f64)> = px
+                .iter()
+                .zip(&owner)
+                .filter(|&(_, &o)| o == j)
+                .map(|(p, _)| (p.x, p.y))
+                .collect();
+            if elongation(&part) >= params.split_elongation {
+                split = Some((j, part));
+                break;
+            }
+        }
+        let Some((j, part)) = split else {
+            break;
+        };
+        peaks.remove(j);
+        #[allow(clippy::cast_possible_truncation, reason = "ROI px")]
+        peaks.extend(
+            two_means(&part)
+                .iter()
+                .map(|&(x, y)| (x.round() as i32, y.round() as i32)),
+        );
+    }
+    peaks
 }
 
 /// The mask (255) of the wanted colours' pixels after the opening, as one matrix.
@@ -426,5 +717,98 @@ mod tests {
             (xs[0] - 30.0).abs() < 1.5 && (xs[1] - 70.0).abs() < 1.5,
             "{xs:?}"
         );
+    }
+
+    /// A mask of discs `(cx, cy, r)` on a `w` x `h` frame and its single region.
+    fn discs(w: i32, h: i32, d: &[(i32, i32, i32)]) -> (Mat, Region) {
+        let mut m =
+            Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0)).unwrap();
+        for &(cx, cy, r) in d {
+            imgproc::circle(
+                &mut m,
+                Point::new(cx, cy),
+                r,
+                Scalar::all(255.0),
+                -1,
+                imgproc::LINE_8,
+                0,
+            )
+            .unwrap();
+        }
+        let c = contours_of(&m, Point::new(0, 0)).unwrap();
+        assert_eq!(c.len(), 1);
+        let s = shape(c.get(0).unwrap()).unwrap();
+        let bright =
+            Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(100.0)).unwrap();
+        let reg = region(s, 0, &bright, 0.0, &kernel(3).unwrap(), w, h).unwrap();
+        (m, reg)
+    }
+
+    /// Class labels (1 = the region's class) from a mask.
+    fn labels_of(m: &Mat) -> Vec<u8> {
+        let mut out = Vec::new();
+        for y in 0..m.rows() {
+            out.extend(m.at_row::<u8>(y).unwrap().iter().map(|&v| u8::from(v != 0)));
+        }
+        out
+    }
+
+    #[test]
+    fn elongation_of_one_disc_and_of_two_touching_discs() {
+        let (m, reg) = discs(200, 100, &[(100, 50, 30)]);
+        let px = pixels_of(&reg, &labels_of(&m), 200, 100).unwrap();
+        let pts: Vec<(f64, f64)> = px.iter().map(|p| (p.x, p.y)).collect();
+        assert!((elongation(&pts) - 1.0).abs() < 0.05);
+        // Two discs of radius R side by side: variance R^2/4 + R^2 along the axis, R^2/4
+        // across it, so the ratio of standard deviations is sqrt(5).
+        let (m, reg) = discs(200, 100, &[(70, 50, 30), (130, 50, 30)]);
+        let px = pixels_of(&reg, &labels_of(&m), 200, 100).unwrap();
+        let pts: Vec<(f64, f64)> = px.iter().map(|p| (p.x, p.y)).collect();
+        assert!(
+            (elongation(&pts) - 5f64.sqrt()).abs() < 0.1,
+            "{}",
+            elongation(&pts)
+        );
+    }
+
+    /// Two discs pressed together so closely that the distance transform keeps one peak:
+    /// the part is twice a candy and elongated, so it is split at the two centres.
+    #[test]
+    fn a_pair_with_one_peak_is_split_by_its_area() {
+        let (m, reg) = discs(120, 60, &[(46, 30, 20), (74, 30, 20)]);
+        let p = peaks(&reg.dt, 20.0, 1.5).unwrap();
+        assert_eq!(p.len(), 1, "the case needs a single peak");
+        let px = pixels_of(&reg, &labels_of(&m), 120, 60).unwrap();
+        let single = std::f64::consts::PI * 400.0;
+        let params = DetectorParams::default();
+        let two = split_large_parts(&reg, &px, p.clone(), single, &params);
+        assert_eq!(two.len(), 2);
+        let mut xs: Vec<i32> = two
+            .iter()
+            .map(|&(x, _)| x + reg.shape.bbox.x - PAD)
+            .collect();
+        xs.sort_unstable();
+        // The k-means halves of the union have their centroids within a few px of the
+        // centres.
+        assert!((xs[0] - 46).abs() <= 4 && (xs[1] - 74).abs() <= 4, "{xs:?}");
+        // Taken as one bigger candy (typical area of the pair), it stays whole.
+        let kept = split_large_parts(&reg, &px, p, 2.0 * single, &params);
+        assert_eq!(kept.len(), 1);
+    }
+
+    /// Four discs in a square leave a gap of paper in the middle that the filled region
+    /// covers: a peak put there is mostly not the candy's colour and goes.
+    #[test]
+    fn a_peak_on_the_paper_between_four_candies_is_dropped() {
+        let d = [(40, 40, 21), (80, 40, 21), (40, 80, 21), (80, 80, 21)];
+        let (m, reg) = discs(120, 120, &d);
+        let px = pixels_of(&reg, &labels_of(&m), 120, 120).unwrap();
+        let (ox, oy) = (reg.shape.bbox.x - PAD, reg.shape.bbox.y - PAD);
+        let mut p: Vec<(i32, i32)> = d.iter().map(|&(x, y, _)| (x - ox, y - oy)).collect();
+        p.push((60 - ox, 60 - oy));
+        let kept = drop_paper_peaks(&px, p.clone(), 0.65);
+        assert_eq!(kept, p[..4].to_vec());
+        // Without it the four candies keep their peaks (each takes a quarter of the gap).
+        assert_eq!(drop_paper_peaks(&px, p[..4].to_vec(), 0.65).len(), 4);
     }
 }

@@ -62,6 +62,17 @@ pub struct DetectorParams {
     pub peak_separation: f64,
     /// Standard deviation of the blur of the brightness before the shadow cut, px.
     pub shadow_blur_px: f64,
+    /// With the model: a part of a region (its pixels nearest to one peak) of at least
+    /// this many typical candies (the image's median single candy, or `candy_area_px`)
+    /// that is also elongated is split in two (0 = never).
+    pub split_area: f64,
+    /// The elongation (ratio of the standard deviations along the major and minor axis;
+    /// 1 for a disc, 2.2 for two touching discs) from which such a part is split.
+    pub split_elongation: f64,
+    /// With the model: a peak whose part is less than this fraction of its region's
+    /// colour (paper and shadow in the gap between touching candies) is dropped while its
+    /// region keeps two or more (0 = never).
+    pub min_part_colour: f64,
     /// Side of the elliptic kernel of the morphological opening that removes specks, px
     /// (0 = none).
     pub open_px: u32,
@@ -116,6 +127,9 @@ impl DetectorParams {
             candy_area_px: 0.0,
             peak_separation: 1.5,
             shadow_blur_px: 1.5,
+            split_area: 1.5,
+            split_elongation: 1.4,
+            min_part_colour: 0.65,
             ..Self::hsv_red()
         }
     }
@@ -136,6 +150,9 @@ impl DetectorParams {
             candy_area_px: 0.0,
             peak_separation: 1.5,
             shadow_blur_px: 1.5,
+            split_area: 1.5,
+            split_elongation: 1.4,
+            min_part_colour: 0.65,
             bands: vec![
                 HsvRange {
                     lower: [0, 150, 25],
@@ -212,6 +229,9 @@ impl DetectorParams {
             ("candy_area_px", self.candy_area_px),
             ("peak_separation", self.peak_separation),
             ("shadow_blur_px", self.shadow_blur_px),
+            ("split_area", self.split_area),
+            ("split_elongation", self.split_elongation),
+            ("min_part_colour", self.min_part_colour),
         ] {
             finite(what, v)?;
             if v < 0.0 {

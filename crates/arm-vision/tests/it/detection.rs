@@ -114,6 +114,7 @@ fn touching_red_pairs_count_two() {
         // One candy per region.
         let naive = DetectorParams {
             peak_separation: 1000.0,
+            split_area: 0.0,
             ..DetectorParams::default()
         };
         total_naive += detect(&view, &naive).unwrap().len();

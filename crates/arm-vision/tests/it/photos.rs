@@ -64,9 +64,9 @@ fn labelled_photos_are_counted_per_colour() {
         a.0, a.2, a.1, a.2, b.0, b.2, b.1, b.2
     );
     let (exact, within) = (a.0 + b.0, a.1 + b.1);
-    // The goal is 97 and 90 of 100; these bounds keep what the detector reaches.
-    assert!(exact >= 90, "red count exact on {exact} of 100");
-    assert!(within >= 85, "every colour within one on {within} of 100");
+    // The goal of issue 13: red exact on 97 of 100, every colour within one on 90.
+    assert!(exact >= 97, "red count exact on {exact} of 100");
+    assert!(within >= 90, "every colour within one on {within} of 100");
     // Not fitted to one half only.
     assert!(
         b.0 + 3 >= a.0,
