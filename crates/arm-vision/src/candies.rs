@@ -800,12 +800,13 @@ mod tests {
     /// covers: a peak put there is mostly not the candy's colour and goes.
     #[test]
     fn a_peak_on_the_paper_between_four_candies_is_dropped() {
-        let d = [(40, 40, 21), (80, 40, 21), (40, 80, 21), (80, 80, 21)];
-        let (m, reg) = discs(120, 120, &d);
-        let px = pixels_of(&reg, &labels_of(&m), 120, 120).unwrap();
+        // Just touching: the gap is (4 - pi) r^2, about half of the gap peak's part.
+        let d = [(40, 40, 21), (82, 40, 21), (40, 82, 21), (82, 82, 21)];
+        let (m, reg) = discs(130, 130, &d);
+        let px = pixels_of(&reg, &labels_of(&m), 130, 130).unwrap();
         let (ox, oy) = (reg.shape.bbox.x - PAD, reg.shape.bbox.y - PAD);
         let mut p: Vec<(i32, i32)> = d.iter().map(|&(x, y, _)| (x - ox, y - oy)).collect();
-        p.push((60 - ox, 60 - oy));
+        p.push((61 - ox, 61 - oy));
         let kept = drop_paper_peaks(&px, p.clone(), 0.65);
         assert_eq!(kept, p[..4].to_vec());
         // Without it the four candies keep their peaks (each takes a quarter of the gap).
