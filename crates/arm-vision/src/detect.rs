@@ -245,6 +245,13 @@ impl DetectorParams {
                 "min_area_px must not exceed max_area_px",
             );
         }
+        if self.min_part_colour > 1.0 {
+            return bad(
+                "min_part_colour",
+                format!("{}", self.min_part_colour),
+                "a fraction in 0..=1 (0 = keep every peak), e.g. 0.65",
+            );
+        }
         if self.split_core_fraction <= 0.0 || self.split_core_fraction >= 1.0 {
             return bad(
                 "split_core_fraction",

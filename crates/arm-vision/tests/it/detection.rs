@@ -265,6 +265,24 @@ fn bad_images_and_params_are_clear_errors() {
         detect(&ok, &p),
         Err(Error::InvalidParameter { .. })
     ));
+    // The peak checks of the colour model: a fraction above one, a negative area.
+    for p in [
+        DetectorParams {
+            min_part_colour: 1.5,
+            ..DetectorParams::default()
+        },
+        DetectorParams {
+            split_area: -1.0,
+            ..DetectorParams::default()
+        },
+        DetectorParams {
+            split_elongation: f64::INFINITY,
+            ..DetectorParams::default()
+        },
+    ] {
+        let e = detect(&ok, &p).unwrap_err().to_string();
+        assert!(e.contains("min_part_colour") || e.contains("split_"), "{e}");
+    }
     // 16-bit and 4-channel matrices are refused with advice.
     for typ in [opencv::core::CV_16UC3, opencv::core::CV_8UC4] {
         let m = opencv::core::Mat::new_rows_cols_with_default(
