@@ -30,8 +30,7 @@
 //! pixel count of the regions of every colour that have one peak (over all 100 photos,
 //! one-peak regions that are one candy measure 0.5..1.3 of it, mostly 0.8..1.2, with an
 //! elongation below 1.7; the six merged pairs 1.6..1.9, elongation 2.0..2.5). Then, per
-//! region:
-//! while its largest part (the pixels nearest to one peak) covers at least
+//! region: while its largest part (the pixels nearest to one peak) covers at least
 //! `split_area` = 1.5 typical candies and is elongated (major / minor standard deviation
 //! at least `split_elongation` = 1.4; 1 for a disc, sqrt 5 for two touching discs), it is
 //! split in two by 2-means of its pixels; a part of a packed group takes its share of the
