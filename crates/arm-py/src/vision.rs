@@ -119,10 +119,13 @@ fn params_of(params: &Bound<'_, PyAny>) -> PyResult<DetectorParams> {
         .and_then(|j| j.extract::<String>())
         .map_err(|e| bad_arg("params", format!("cannot be written as JSON: {e}")))?;
     let p: DetectorParams = serde_json::from_str(&json).map_err(|e| {
-        bad_arg(
-            "params",
-            format!("{e} (fields: colours [\"red\", ...], model {{background_bgr, classes}}, normalise_light, light_window_px, candy_area_px, peak_separation, shadow_blur_px, bands [{{lower: [h, s, v], upper: [h, s, v]}}], open_px, close_px, min_area_px, max_area_px, min_circularity, min_convexity, split_below_convexity, split_core_fraction, coarse_to_fine)"),
-        )
+        // The fields as the settings type names them (so the hint cannot fall behind it).
+        let fields = serde_json::to_value(DetectorParams::default())
+            .ok()
+            .and_then(|v| v.as_object().map(|o| o.keys().cloned().collect::<Vec<_>>()))
+            .unwrap_or_default()
+            .join(", ");
+        bad_arg("params", format!("{e} (fields: {fields})"))
     })?;
     p.validate().map_err(|e| bad_arg("params", e.to_string()))?;
     Ok(p)

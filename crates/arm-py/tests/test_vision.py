@@ -110,6 +110,11 @@ def test_custom_detector_settings_as_a_dict(view):
         with pytest.raises(ValueError, match="^params: ") as e:
             ac.detect(img, params=bad)
         assert words in str(e.value)
+    # The hint lists every setting, the peak checks' included.
+    with pytest.raises(ValueError, match="^params: ") as e:
+        ac.detect(img, params={"spilt_area": 1.5})
+    for field in ["split_area", "split_elongation", "min_part_colour", "peak_separation"]:
+        assert field in str(e.value), str(e.value)
 
 
 def test_triangulate_a_candy_from_two_views():
