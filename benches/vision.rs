@@ -34,6 +34,7 @@ fn bench(c: &mut Criterion) {
     arm_vision::set_opencv_threads(1).expect("OpenCV threads");
     let (cfg, scene) = frame(1);
     if let Ok(dir) = std::env::var("ARM_VISION_WRITE_FRAMES") {
+        std::fs::create_dir_all(&dir).expect("the folder of ARM_VISION_WRITE_FRAMES");
         for seed in 1..=3 {
             let (_, s) = frame(seed);
             let path = std::path::Path::new(&dir).join(format!("frame-{seed}.png"));
