@@ -1,5 +1,6 @@
 //! Plain image types (bytes + size + stride) and their bridge to OpenCV, plus image files
-//! (read and written with the `image` crate, with a pixel budget).
+//! (JPEG read with `zune-jpeg`, PNG read and written with the `image` crate, with a pixel
+//! budget).
 //!
 //! The public API of the crate takes [`ImageView`] (borrowed bytes) or returns [`Image`]
 //! (owned bytes), so callers (the app, the Python bindings) never see an OpenCV type.

@@ -10,8 +10,9 @@
 //! - [`calib`]: checkerboard calibration.
 //! - [`capture`]: frames from a V4L2 camera (YUYV or MJPG, through the `v4l` crate) or
 //!   image files.
-//! - [`image`]: the plain image types; PNG and JPEG files through the `image` crate, with a
-//!   pixel budget ([`image::MAX_IMAGE_PIXELS`]) checked before decoding.
+//! - [`image`]: the plain image types; JPEG files (and MJPEG frames) through `zune-jpeg`,
+//!   PNG through the `image` crate, with a pixel budget ([`image::MAX_IMAGE_PIXELS`])
+//!   checked before decoding.
 //! - [`scene`]: a seeded renderer of candies on the table (and of checkerboards) seen from
 //!   any camera pose, with ground truth: the test bench of everything above.
 //!
