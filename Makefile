@@ -54,11 +54,13 @@ bench-build: deps-system
 	cargo bench --workspace --no-run $(addprefix --exclude ,$(CARGO_TEST_EXCLUDE))
 
 # armcore (crates/arm-py): build and install the extension into the venv, then its pytest
-# suite (which also runs mypy.stubtest on the stubs).
+# suite (which also runs mypy.stubtest on the stubs). tests/python runs target/release/arm-cli
+# as `cargo test --release --workspace` builds it (after test-rust: nothing to compile; a
+# plain `cargo build --bin arm-cli` resolves other features and would build it again).
 test-python: deps-system venv
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -m crates/arm-py/Cargo.toml
 	$(PY) -m pytest -q -p no:cacheprovider crates/arm-py/tests
-	cargo build --release --bin arm-cli
+	cargo test --release --workspace --no-run -q
 	$(PY) -m pytest -q -p no:cacheprovider tests/python
 
 # Every cargo-fuzz target of fuzz/ for FUZZ_RUNS inputs each, from a fixed libFuzzer seed
@@ -77,7 +79,7 @@ fuzz-short: deps-system
 # An hour of simulated circles, moves and probe touches on a faulty bus (tests/cli/soak.rs),
 # optimised: about a minute of wall time. `ARM_SOAK_HOURS=10 make soak` goes longer.
 soak: deps-system
-	cargo test --release -p arm --test cli -- soak --nocapture
+	cargo test --release --workspace --test cli -- soak --nocapture
 
 # The wheel of armcore (crates/arm-py) and its sdist, into dist/: one abi3 wheel for CPython
 # >= 3.9, built without the vision part (no OpenCV), then tagged manylinux by auditwheel.
