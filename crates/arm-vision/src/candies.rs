@@ -687,26 +687,7 @@ mod tests {
     /// Two discs of radius 20 px side by side split into two candies at their centres.
     #[test]
     fn two_touching_discs_give_two_peaks_at_their_centres() {
-        let mut m =
-            Mat::new_rows_cols_with_default(60, 100, cvcore::CV_8UC1, Scalar::all(0.0)).unwrap();
-        for cx in [30, 70] {
-            imgproc::circle(
-                &mut m,
-                Point::new(cx, 30),
-                20,
-                Scalar::all(255.0),
-                -1,
-                imgproc::LINE_8,
-                0,
-            )
-            .unwrap();
-        }
-        let c = contours_of(&m, Point::new(0, 0)).unwrap();
-        assert_eq!(c.len(), 1);
-        let s = shape(c.get(0).unwrap()).unwrap();
-        let bright =
-            Mat::new_rows_cols_with_default(60, 100, cvcore::CV_8UC1, Scalar::all(100.0)).unwrap();
-        let reg = region(s, 0, &bright, 0.0, &kernel(3).unwrap(), 100, 60).unwrap();
+        let (_, reg) = discs(100, 60, &[(30, 30, 20), (70, 30, 20)]);
         let p = peaks(&reg.dt, 20.0, 1.5).unwrap();
         assert_eq!(p.len(), 2);
         let parts = assign(&reg, &p).unwrap();
