@@ -246,11 +246,16 @@ fn pixels_of(reg: &Region, labels: &[u8], w: i32, h: i32) -> Result<Vec<Px>> {
 
 /// Each pixel's nearest peak.
 fn owners(px: &[Px], peaks: &[(i32, i32)]) -> Vec<usize> {
-    let centres: Vec<(f64, f64)> = peaks
+    let centres = centres_of(peaks);
+    px.iter().map(|p| nearest(&centres, p.x, p.y)).collect()
+}
+
+/// Peaks (ROI px) as centres for [`nearest`].
+fn centres_of(peaks: &[(i32, i32)]) -> Vec<(f64, f64)> {
+    peaks
         .iter()
         .map(|&(x, y)| (f64::from(x), f64::from(y)))
-        .collect();
-    px.iter().map(|p| nearest(&centres, p.x, p.y)).collect()
+        .collect()
 }
 
 /// Drops the peaks whose part (the pixels nearest to them) is less than `min_own` of
@@ -645,6 +650,7 @@ fn peaks(dt: &Mat, radius: f64, sep: f64) -> Result<Vec<(i32, i32)>> {
 /// Splits a region among its peaks: every pixel goes to the nearest one.
 fn assign(reg: &Region, peaks: &[(i32, i32)]) -> Result<Vec<Shape>> {
     let roi = &reg.roi;
+    let centres = centres_of(peaks);
     let mut owner =
         Mat::new_rows_cols_with_default(roi.rows(), roi.cols(), cvcore::CV_8UC1, Scalar::all(0.0))?;
     for y in 0..roi.rows() {
@@ -654,21 +660,8 @@ fn assign(reg: &Region, peaks: &[(i32, i32)]) -> Result<Vec<Shape>> {
             if v == 0 {
                 continue;
             }
-            #[allow(
-                clippy::cast_possible_truncation,
-                clippy::cast_possible_wrap,
-                reason = "ROI px"
-            )]
-            let xi = x as i32;
-            let mut best = 0;
-            let mut best_d = i32::MAX;
-            for (k, &(u, w)) in peaks.iter().enumerate() {
-                let d = (xi - u).pow(2) + (y - w).pow(2);
-                if d < best_d {
-                    best_d = d;
-                    best = k;
-                }
-            }
+            #[allow(clippy::cast_precision_loss, reason = "ROI px")]
+            let best = nearest(&centres, x as f64, f64::from(y));
             dst[x] = u8::try_from(best + 1).unwrap_or(u8::MAX);
         }
     }
