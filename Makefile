@@ -16,7 +16,7 @@ APT_PKGS := pkg-config libudev-dev libopencv-dev clang libclang-dev chromium chr
 # Crates that `cargo test` cannot link on their own (Python extension modules).
 CARGO_TEST_EXCLUDE :=
 
-.PHONY: circle test deps-system venv test-rust test-python test-wheel wheel lint bench-build fuzz-short soak
+.PHONY: circle test deps-system venv test-rust test-python test-wheel wheel lint bench-build fuzz-short fuzz cargo-fuzz soak
 
 deps-system:
 	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -61,20 +61,26 @@ test-python: deps-system venv
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -m crates/arm-py/Cargo.toml
 	$(PY) -m pytest -q -p no:cacheprovider crates/arm-py/tests
 	cargo test --release --workspace --no-run -q
-	$(PY) -m pytest -q -p no:cacheprovider tests/python
+	$(PY) -m pytest -q -p no:cacheprovider --durations=8 tests/python
 
-# Every cargo-fuzz target of fuzz/ for FUZZ_RUNS inputs each, from a fixed libFuzzer seed
-# over the committed seeds (repeatable; the targets list: `cargo fuzz list` in fuzz/); a
-# longer, open-ended run is `scripts/fuzz.sh SECONDS [TARGET...]`.
+# The cargo-fuzz targets of fuzz/ that need no OpenCV, for FUZZ_RUNS inputs each, from a
+# fixed libFuzzer seed over the committed seeds (repeatable; the targets list: `cargo fuzz
+# list` in fuzz/); `make fuzz` runs every target, the detector-settings one (OpenCV) too;
+# a longer, open-ended run is `scripts/fuzz.sh SECONDS [TARGET...]`.
 # mcap_recover is left out here: cargo-fuzz builds with overflow checks, and the mcap
 # crate's (0.26) linear reader subtracts with overflow on a chunk whose records run past
 # its declared size (release builds wrap, and `arm-cli recover` reports the damage); run
 # it with `scripts/fuzz.sh SECONDS mcap_recover`.
 FUZZ_RUNS ?= 30000
 FUZZ_SKIP ?= mcap_recover
-fuzz-short: deps-system
-	@command -v cargo-fuzz >/dev/null || { echo "installing: cargo-fuzz"; cargo install cargo-fuzz --locked; }
+fuzz-short: deps-system cargo-fuzz
 	FUZZ_RUNS=$(FUZZ_RUNS) FUZZ_SKIP="$(FUZZ_SKIP)" scripts/fuzz.sh
+
+fuzz: deps-system cargo-fuzz
+	FUZZ_RUNS=$(FUZZ_RUNS) FUZZ_SKIP="$(FUZZ_SKIP)" FUZZ_FEATURES=vision scripts/fuzz.sh
+
+cargo-fuzz:
+	@command -v cargo-fuzz >/dev/null || { echo "installing: cargo-fuzz"; cargo install cargo-fuzz --locked; }
 
 # An hour of simulated circles, moves and probe touches on a faulty bus (tests/cli/soak.rs),
 # optimised: about a minute of wall time. `ARM_SOAK_HOURS=10 make soak` goes longer.
@@ -82,13 +88,15 @@ soak: deps-system
 	cargo test --release --workspace --test cli -- soak --nocapture
 
 # The wheel of armcore (crates/arm-py) and its sdist, into dist/: one abi3 wheel for CPython
-# >= 3.9, built without the vision part (no OpenCV), then tagged manylinux by auditwheel.
+# >= 3.9, built without the vision part (no OpenCV), linked by zig against glibc 2.17 so that
+# it is manylinux2014 (Debian 9 / Ubuntu 18.04 / CentOS 7 and later, as Pinocchio's and
+# Robotics Toolbox's wheels); maturin checks the tag's symbol rules itself.
 DIST ?= dist
 wheel: deps-system venv
-	rm -rf $(DIST) target/wheel-raw
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin build --release -q -m crates/arm-py/Cargo.toml \
-	  --no-default-features --features abi3 --compatibility linux --out target/wheel-raw
-	PATH="$(abspath $(VENV))/bin:$$PATH" auditwheel repair --strip -w $(DIST) target/wheel-raw/armcore-*.whl
+	rm -rf $(DIST)
+	PATH="$(abspath $(VENV))/bin:$$PATH" VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin build --release -q \
+	  -m crates/arm-py/Cargo.toml --no-default-features --features abi3 \
+	  --zig --compatibility manylinux2014 --strip --out $(DIST)
 	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin sdist -m crates/arm-py/Cargo.toml --out $(DIST)
 
 # The wheel alone in a fresh venv, without Rust or OpenCV: the README's Python example and

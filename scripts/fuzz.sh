@@ -12,6 +12,8 @@
 # alone, the same every time (what `make fuzz-short` does, so that a test run is repeatable).
 # FUZZ_SKIP="A B" leaves targets out of the default list.
 # FUZZ_MAX_LEN caps the input length (default: libFuzzer's, from the seeds, at least 4096).
+# FUZZ_FEATURES="vision" builds the targets that need OpenCV too (`make fuzz`); without it
+# only the targets whose `required-features` are met are built and run (`make fuzz-short`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs="${1:-${FUZZ_SECONDS:-20}}"
@@ -19,13 +21,24 @@ shift || true
 command -v cargo-fuzz >/dev/null || { echo "cargo-fuzz is missing: cargo install cargo-fuzz" >&2; exit 1; }
 export RUSTC_BOOTSTRAP=1
 targets=("$@")
+features="${FUZZ_FEATURES:-}"
 if [ ${#targets[@]} -eq 0 ]; then
-  mapfile -t targets < <(cd fuzz && cargo fuzz list | grep -vxF -f <(tr ' ' '\n' <<<"${FUZZ_SKIP:-}" | grep .) || true)
+  # Every target whose required features are among $features, less FUZZ_SKIP.
+  mapfile -t targets < <(cd fuzz && cargo metadata --no-deps --format-version 1 --offline 2>/dev/null |
+    python3 -c '
+import json, sys
+have = set(sys.argv[1].split()); skip = set(sys.argv[2].split())
+for t in json.load(sys.stdin)["packages"][0]["targets"]:
+    if "bin" in t["kind"] and set(t.get("required-features", [])) <= have and t["name"] not in skip:
+        print(t["name"])' "$features" "${FUZZ_SKIP:-}")
 fi
+[ ${#targets[@]} -gt 0 ] || { echo "no fuzz target to run" >&2; exit 1; }
+feat=()
+[ -n "$features" ] && feat=(--features "$features")
 extra=()
 [ -n "${FUZZ_MAX_LEN:-}" ] && extra+=("-max_len=$FUZZ_MAX_LEN")
 # One build for every target, before any clock starts.
-cargo fuzz build --fuzz-dir fuzz
+cargo fuzz build --fuzz-dir fuzz "${feat[@]}"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 summary=()
@@ -48,7 +61,7 @@ for t in "${targets[@]}"; do
   # short and returns an error. libFuzzer's 2 GB malloc limit would call that an out-of-
   # memory; the 2 GB limit on memory actually used (-rss_limit_mb) still holds.
   [ "$t" = mcap_recover ] && limits+=("-malloc_limit_mb=4608")
-  if ! cargo fuzz run --fuzz-dir fuzz "$t" "${dirs[@]}" -- \
+  if ! cargo fuzz run --fuzz-dir fuzz "${feat[@]}" "$t" "${dirs[@]}" -- \
       -print_final_stats=1 "${limits[@]}" "${extra[@]}" 2>"$log"; then
     tail -n 40 "$log" >&2
     echo "fuzz target $t failed; the input is in fuzz/artifacts/$t" >&2

@@ -28,6 +28,27 @@ PY
 
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
+
+# manylinux2014: the tag, and no versioned glibc symbol newer than 2.17 in the extension
+# (what a CentOS 7-era loader would refuse), read from its dynamic symbol table.
+case "$(basename "$wheel")" in
+  *manylinux2014_x86_64*|*manylinux_2_17_x86_64*) ;;
+  *) echo "the wheel is not tagged manylinux2014: $(basename "$wheel")"; exit 1 ;;
+esac
+python3 - "$wheel" "$work" <<'PY'
+import re, subprocess, sys, zipfile
+z = zipfile.ZipFile(sys.argv[1])
+sos = [n for n in z.namelist() if n.endswith(".so")]
+assert sos, "no extension module in the wheel"
+newest = (0, 0)
+for n in sos:
+    path = z.extract(n, sys.argv[2])
+    syms = subprocess.run(["objdump", "-T", path], check=True, capture_output=True, text=True).stdout
+    for major, minor in re.findall(r"GLIBC_(\d+)\.(\d+)", syms):
+        newest = max(newest, (int(major), int(minor)))
+assert newest <= (2, 17), f"the extension needs glibc {newest[0]}.{newest[1]}, manylinux2014 allows 2.17"
+print(f"newest glibc symbol version in the extension: {newest[0]}.{newest[1]} (manylinux2014: at most 2.17)")
+PY
 # PATH without the Rust toolchain; pkg-config, compilers' include paths and OpenCV's probe
 # pointed at nothing.
 clean_path=""

@@ -60,6 +60,19 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
+/// A miss longer than any desk-sized arm could ever be: a length given in mm, not m.
+const UNIT_SLIP_MISS_M: f64 = 2.0;
+
+/// The unreachable error's text, with a hint when the miss says the target was given in
+/// millimetres (the Python API takes metres).
+fn unreachable_message(e: &arm_core::Error, miss: f64) -> String {
+    if miss > UNIT_SLIP_MISS_M {
+        format!("{e}; positions are in metres (150 mm is 0.15): was it given in mm?")
+    } else {
+        e.to_string()
+    }
+}
+
 /// Build an exception instance of class `E` with a message and attributes.
 fn with_attrs<E: pyo3::PyTypeInfo>(
     py: Python<'_>,
@@ -100,7 +113,7 @@ pub fn to_py(py: Python<'_>, e: arm_core::Error, index: Option<usize>) -> PyErr 
         }
         E::Unreachable { miss } => with_attrs::<UnreachableError>(
             py,
-            prefix(e.to_string()),
+            prefix(unreachable_message(&e, miss)),
             &[("miss", obj(py, miss)), ("index", idx)],
         ),
         E::JointLimit {

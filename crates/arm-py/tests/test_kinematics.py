@@ -252,6 +252,19 @@ def test_domain_errors_have_their_own_classes():
     with pytest.raises(ac.UnreachableError) as e:
         ac.ik_branch([[0.15, 0.0, 0.12], [1.0, 0.0, 0.0]], 0.0)
     assert e.value.index == 1 and str(e.value).startswith("row 1: ")
+
+
+def test_a_target_given_in_millimetres_gets_a_unit_hint():
+    # The README's point (150, 0, 120) mm typed as metres: the miss is about 192 m.
+    with pytest.raises(ac.UnreachableError, match=r"in metres \(150 mm is 0\.15\)"):
+        ac.ik_all([150.0, 0.0, 120.0], 0.0)
+    # A target just out of reach is not a unit slip: no hint.
+    with pytest.raises(ac.UnreachableError) as e:
+        ac.ik_all([0.5, 0.0, 0.1], 0.0)
+    assert "metres" not in str(e.value)
+
+
+def test_joint_limit_errors_carry_the_joint_and_every_class_is_an_arm_error():
     with pytest.raises(ac.JointLimitError) as e:
         ac.ArmModel.dtu().check_limits([0.0, -0.5, 0.0, 0.0])
     assert (e.value.joint, e.value.value, e.value.min) == (2, -0.5, 0.0)
