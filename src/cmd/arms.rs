@@ -10,7 +10,8 @@ use crate::profile;
 #[derive(clap::Args, Debug)]
 pub struct ArmsArgs {
     /// Make a profile of this name with the course arm's defaults (then `arm-cli setup
-    /// --arm NAME` and `arm-cli calibrate joints --arm NAME`).
+    /// --arm NAME`, and `arm-cli calibrate joints --calibration FILE --out FILE` with the
+    /// profile's file, which this prints).
     #[arg(long, value_name = "NAME")]
     pub new: Option<String>,
     /// With --new: the protocol (1: AX-12A, 2: XL430-W250).
@@ -38,6 +39,10 @@ pub fn run(args: &ArmsArgs) -> Result<()> {
         cal.port.clone_from(&args.port);
         profile::save(&p, &cal)?;
         println!("made {} ({name})", p.display());
+        println!(
+            "next: `arm-cli setup --arm {name}`, then `arm-cli calibrate joints --calibration {f} --out {f}`",
+            f = p.display()
+        );
         return Ok(());
     }
     let all = profile::list()?;

@@ -158,8 +158,12 @@ pub fn recover(args: &RecoverArgs) -> Result<()> {
     if done.is_empty() {
         println!("no servo had a latched alarm; the torque is off");
     }
-    for d in done {
+    for d in &done {
         println!("{d}");
+    }
+    let stuck = done.iter().filter(|d| d.still.is_some()).count();
+    if stuck > 0 {
+        bail!("{stuck} servo(s) still report an alarm (read again after clearing); see above");
     }
     Ok(())
 }

@@ -523,17 +523,18 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<()> {
     }
 }
 
-/// Ask the user to do something and press Enter.
+/// Ask the user to do something and press Enter; `command` names the command for the
+/// error when standard input is closed.
 ///
 /// # Errors
 /// Standard input is closed.
-pub fn wait_enter(prompt: &str) -> Result<()> {
+pub fn wait_enter(command: &str, prompt: &str) -> Result<()> {
     eprint!("{prompt} Press Enter when ready. ");
     std::io::stderr().flush()?;
     let mut line = String::new();
     let n = std::io::stdin().lock().read_line(&mut line)?;
     if n == 0 {
-        bail!("standard input closed: run `calibrate joints` in a terminal (or use --sim)");
+        bail!("standard input closed: run `arm-cli {command}` in a terminal (or use --sim)");
     }
     Ok(())
 }
@@ -643,12 +644,10 @@ fn calibrate_on_port(args: &JointsArgs, base: &Calibration) -> Result<Calibratio
     let poses = calibrate::poses();
     let mut readings = [[0i32; 4]; 2];
     for (k, p) in poses.iter().enumerate() {
-        wait_enter(&format!(
-            "Pose {} of {}: {}",
-            k + 1,
-            poses.len(),
-            p.instruction
-        ))?;
+        wait_enter(
+            "calibrate joints",
+            &format!("Pose {} of {}: {}", k + 1, poses.len(), p.instruction),
+        )?;
         readings[k] = arm.raw_positions()?;
         eprintln!("  servo readings {:?}", readings[k]);
     }

@@ -26,6 +26,16 @@ impl AngleUnit {
     fn name(&self) -> &'static str {
         if self.deg { "deg" } else { "rad" }
     }
+    /// A note on stderr when a value in radians is over a full turn: almost always an
+    /// angle typed in degrees without `--deg`.
+    fn hint(&self, what: &str, v: f64) {
+        if !self.deg && v.abs() > std::f64::consts::TAU {
+            eprintln!(
+                "note: {what} is {v} rad, more than a full turn; angles are radians unless \
+                 --deg is given (did you mean {v} deg? add --deg)"
+            );
+        }
+    }
 }
 
 /// Arguments of `arm-cli fk`.
@@ -100,6 +110,9 @@ fn joints(values: &[f64], unit: &AngleUnit) -> Result<Joints> {
     }
     if let Some(v) = values.iter().find(|v| !v.is_finite()) {
         bail!("joint angle {v} is not a finite number");
+    }
+    for (i, &v) in values.iter().enumerate() {
+        unit.hint(&format!("q{}", i + 1), v);
     }
     Ok(Joints::from_iterator(values.iter().map(|&v| unit.parse(v))))
 }
@@ -193,6 +206,10 @@ fn branch_names(b: Branch) -> (&'static str, &'static str) {
 /// Run `arm-cli ik`.
 pub fn ik(args: &IkArgs) -> Result<()> {
     let model = ArmModel::dtu();
+    if !args.pitch.is_finite() {
+        bail!("--pitch {} is not a finite number", args.pitch);
+    }
+    args.unit.hint("--pitch", args.pitch);
     let target = TipTarget::new(
         args.x / 1000.0,
         args.y / 1000.0,

@@ -168,11 +168,14 @@ pub fn run(args: &SetupArgs) -> Result<()> {
         }
         for &j in &joints {
             if args.joint.is_none() {
-                crate::cmd::hw::wait_enter(&format!(
-                    "Plug in only the servo of joint {} (it becomes ID {}).",
-                    j + 1,
-                    cal.joints[j].id
-                ))?;
+                crate::cmd::hw::wait_enter(
+                    "setup",
+                    &format!(
+                        "Plug in only the servo of joint {} (it becomes ID {}).",
+                        j + 1,
+                        cal.joints[j].id
+                    ),
+                )?;
             }
             let (back, out) = one(t, &cal, j, args)?;
             t = back;

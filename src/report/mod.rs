@@ -286,12 +286,14 @@ fn problem7(o: &mut String, five: &PlotPlan, improved: &PlotPlan) {
         o,
         "## Problem 7: the tip path\n\nThe 5-knot quintic misses the circle by up to {:.2} mm \
          (rms {:.2} mm). Using every configuration of problem 3 as a knot (37 knots, the same \
-         8 s, tangent speed 2 pi R / 8 s) cuts the deviation to {:.3} mm (rms {:.4} mm).\n\n\
+         8 s, tangent speed 2 pi R / 8 s) cuts the deviation to {:.3} mm (rms {:.4} mm); \
+         both over {} samples of the 8 s.\n\n\
          ![tip path](figures/tip_path.png)\n\n![deviation](figures/tip_deviation.png)\n",
         five.deviation.max * 1000.0,
         five.deviation.rms * 1000.0,
         improved.deviation.max * 1000.0,
-        improved.deviation.rms * 1000.0
+        improved.deviation.rms * 1000.0,
+        improved.config.samples
     );
 }
 

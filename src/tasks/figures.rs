@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use arm_core::ArmModel;
 
 use crate::plots::{Figure, Mark, Series, save};
-use crate::tasks::plan::{ReportPlan, plan_circle};
+use crate::tasks::plan::{ReportPlan, plan_circle, same_time};
 use crate::tasks::spec::Interpolant;
 
 /// Samples of the report's plotted plans.
@@ -28,15 +28,7 @@ pub type PlotPlan = ReportPlan;
 /// # Errors
 /// A plan that cannot be made.
 pub fn plans(model: &ArmModel, base: &PlanConfig) -> Result<(Box<PlotPlan>, Box<PlotPlan>)> {
-    let total = base.segment_time * (base.knots.saturating_sub(1)) as f64;
-    let improved = PlanConfig {
-        knots: IMPROVED_KNOTS,
-        segment_time: total / (IMPROVED_KNOTS - 1) as f64,
-        // The mean tip speed of going round once in the same total time.
-        knot_speed: 2.0 * PI * base.circle.radius / total,
-        interpolant: crate::plan::Interpolant::Quintic,
-        ..*base
-    };
+    let improved = same_time(base, crate::plan::Interpolant::Quintic, IMPROVED_KNOTS);
     let a = plan_circle(model, base).context("cannot plan the task's circle")?;
     let b = plan_circle(model, &improved).context("cannot plan the improved circle")?;
     Ok((a, b))
@@ -99,17 +91,19 @@ fn tip_figure(five: &PlotPlan, improved: &PlotPlan) -> Figure {
     )
     .with(Series::line(
         format!(
-            "{} (max dev {:.2} mm)",
+            "{} (max dev {:.2} mm, {} samples)",
             label(five),
-            five.deviation.max * MM
+            five.deviation.max * MM,
+            five.config.samples
         ),
         tip_five,
     ))
     .with(Series::line(
         format!(
-            "{} (max dev {:.3} mm)",
+            "{} (max dev {:.3} mm, {} samples)",
             label(improved),
-            improved.deviation.max * MM
+            improved.deviation.max * MM,
+            improved.config.samples
         ),
         tip_improved,
     ))

@@ -191,13 +191,33 @@ const METHODS: [(Interpolant, usize); 9] = [
     (Interpolant::ExactCircle, 5),
 ];
 
+/// The plan of `interpolant` through `knots` knots in the same total time as `base`: with
+/// `base`'s knot speed for the same number of knots, else the mean tip speed of going round
+/// once in that time. Problem 7's comparison rows and the figures' improved plan are made
+/// by it, so that a method has one deviation wherever it is shown (at the same samples).
+#[must_use]
+pub fn same_time(base: &PlanConfig, interpolant: PlanInterpolant, knots: usize) -> PlanConfig {
+    let total = base.segment_time * base.knots.saturating_sub(1) as f64;
+    let knot_speed = if knots == base.knots {
+        base.knot_speed
+    } else {
+        2.0 * std::f64::consts::PI * base.circle.radius / total
+    };
+    PlanConfig {
+        knots,
+        segment_time: total / knots.saturating_sub(1).max(1) as f64,
+        knot_speed,
+        interpolant,
+        ..*base
+    }
+}
+
 fn deviation_rows(
     model: &ArmModel,
     base: &PlanConfig,
     selected: &ReportPlan,
     chosen: (Interpolant, usize),
 ) -> Result<Vec<DeviationRow>> {
-    let total = base.segment_time * (base.knots - 1) as f64;
     let mut methods = METHODS.to_vec();
     if !methods.contains(&chosen) {
         methods.push(chosen);
@@ -208,13 +228,7 @@ fn deviation_rows(
         let d = if is_selected {
             selected.deviation
         } else {
-            let cfg = PlanConfig {
-                knots,
-                segment_time: total / (knots - 1) as f64,
-                interpolant: interp.into(),
-                ..*base
-            };
-            plan_here(model, &cfg)?.deviation
+            plan_here(model, &same_time(base, interp.into(), knots))?.deviation
         };
         deviation.push(DeviationRow {
             interpolant: interp,
@@ -321,6 +335,12 @@ pub fn print_plan_report(r: &PlanReport) {
         "\nProblem 6: quintic segments through {} knots, {:.3} s each (rad, local time t in s)",
         r.knots, r.segment_time_s
     );
+    if r.interpolant != Interpolant::Quintic {
+        println!(
+            "  (the run uses the {} through these knots; the table is the quintic one)",
+            r.interpolant.name()
+        );
+    }
     for s in &r.segments {
         println!("  segment {} (from t = {:.3} s):", s.name, s.start_s);
         for (j, c) in s.coefficients.iter().enumerate() {
@@ -411,6 +431,22 @@ mod tests {
         crate::tasks::spec::CircleTask::default()
             .validate()
             .unwrap()
+    }
+
+    #[test]
+    fn the_tables_37_knot_row_is_the_figures_improved_plan() {
+        // Problem 7's table, the figure's legend and the report show one number for the
+        // 37-knot quintic (at the same samples): the same plan is behind all three.
+        let r = plan_report(&dtu(), &task()).unwrap();
+        let row = r
+            .deviation
+            .iter()
+            .find(|d| d.interpolant == Interpolant::Quintic && d.knots == 37)
+            .expect("a 37-knot quintic row");
+        let (_, improved) = crate::tasks::figures::plans(&ArmModel::dtu(), task().plan()).unwrap();
+        assert_eq!(improved.config.samples, r.samples);
+        assert_eq!(row.max_mm, improved.deviation.max * 1e3);
+        assert_eq!(row.rms_mm, improved.deviation.rms * 1e3);
     }
 
     #[test]

@@ -161,3 +161,27 @@ fn the_lead_and_sag_correction_keep_the_tip_on_the_plan() {
         assert!(e.contains(bad[0]), "{e}");
     }
 }
+
+#[test]
+fn an_angle_over_a_full_turn_without_deg_gets_a_hint() {
+    let out = arm_cli(&["fk", "0", "90", "0", "0"]);
+    assert!(out.status.success(), "fk at 90 rad is still a pose");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("q2 is 90 rad") && err.contains("--deg"),
+        "{err}"
+    );
+
+    let out = arm_cli(&["fk", "0", "90", "0", "0", "--deg"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).is_empty());
+
+    let out = arm_cli(&["ik", "150", "0", "120", "--pitch", "90"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--pitch is 90 rad") && err.contains("--deg"),
+        "{err}"
+    );
+    let out = arm_cli(&["ik", "150", "0", "120", "--pitch", "0.5"]);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("note:"));
+}

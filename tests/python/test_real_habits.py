@@ -7,7 +7,10 @@ The binary is $ARM_CLI, or target/release/arm-cli.
 
 import time
 
-from sdk_helper import Sdk, dxl, sdk_oracle, serve, stop  # noqa: F401 (the fixture)
+import re
+import subprocess
+
+from sdk_helper import Sdk, dxl, release_arm_cli, sdk_oracle, serve, stop  # noqa: F401 (the fixture)
 
 
 class Server(Sdk):
@@ -54,6 +57,21 @@ def test_the_latency_timer_slows_every_round_trip(monkeypatch):
         held = median_ping_s(slow)
     # Each reply waits for the adapter's next 16 ms tick: 8 ms on average.
     assert held > 0.006 and held > quick + 0.004, (quick, held)
+
+
+def test_the_toolkit_works_through_a_16_ms_latency_timer():
+    # The FTDI adapter's default (most students' USB2Dynamixel / U2D2): slower, not broken.
+    proc, path = serve("--latency-timer-ms", "16")
+    try:
+        scan = subprocess.run(
+            [release_arm_cli(), "scan", "--port", path],
+            capture_output=True, text=True, timeout=120,
+        )
+        assert scan.returncode == 0, scan.stdout + scan.stderr
+        ids = [int(m) for m in re.findall(r"ID\s+(\d+)", scan.stdout)]
+        assert ids == [1, 2, 3, 4], scan.stdout
+    finally:
+        stop(proc)
 
 
 def test_a_heating_servo_raises_its_overheating_alarm():

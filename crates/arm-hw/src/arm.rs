@@ -988,29 +988,22 @@ impl<T: Transport> Arm<T> {
         Ok(())
     }
 
-    /// Clear servo alarms: reboot X-series servos, re-enable the torque of AX-12A ones
-    /// (then turn it off again). The arm is left with torque off.
+    /// Clear servo alarms as [`crate::health::recover`] does (reboot X-series servos,
+    /// re-enable the torque of AX-12A ones, then read each again). The arm is left with
+    /// torque off.
     ///
     /// # Errors
-    /// Bus errors.
+    /// Bus errors; [`ArmError::ServoAlarm`] for an alarm still set after clearing.
     pub fn clear_alarms(&mut self) -> Result<(), ArmError> {
-        for j in 0..4 {
-            let c = self.cal.joints[j];
-            match self.cal.protocol {
-                Protocol::V2 => {
-                    if self.bus.read_reg(c.id, &xl430::HARDWARE_ERROR_STATUS)? != 0 {
-                        self.bus.reboot(c.id)?;
-                        self.wait(crate::sim::BOOT_TIME_S * 2.0)?;
-                    }
-                }
-                Protocol::V1 => {
-                    let te = c.model.roles().torque_enable;
-                    let _ = self.bus.write_reg(c.id, &te, 1);
-                    self.bus.write_reg(c.id, &te, 0)?;
-                }
-            }
+        let done = crate::health::recover(&mut self.bus, &self.cal)?;
+        if let Some(d) = done.iter().find(|d| d.still.is_some()) {
+            return Err(ArmError::ServoAlarm {
+                joint: d.joint,
+                id: d.id,
+                bits: self.bus.alarm(d.id),
+                description: format!("{} (still, after {})", d.alarm, d.how),
+            });
         }
-        let _ = self.bus.take_alarm();
         self.health.clear();
         Ok(())
     }

@@ -224,52 +224,91 @@ impl HealthWatch {
 /// Clear the servos' latched alarms without an [`crate::arm::Arm`] (which refuses to
 /// start with one): X-series servos with a Hardware Error Status are rebooted; AX-12A
 /// servos get their torque enabled and disabled (which clears an overload or overheating
-/// shutdown). Returns, per joint, what was done. The arm is left with torque off.
+/// shutdown). Each servo is read again afterwards: an alarm that is still there (a jammed
+/// horn, a supply out of range) is reported as not cleared. The arm is left with torque
+/// off.
 ///
 /// # Errors
 /// A servo that does not answer.
 pub fn recover<T: crate::Transport>(
     bus: &mut crate::bus::Bus<T>,
     cal: &crate::arm::Calibration,
-) -> Result<Vec<String>, crate::Error> {
+) -> Result<Vec<Cleared>, crate::Error> {
     let mut done = Vec::new();
     for (j, c) in cal.joints.iter().enumerate() {
         let te = c.model.roles().torque_enable;
-        match c.model.roles().hardware_error {
+        let (before, after, how) = match c.model.roles().hardware_error {
             Some(hw) => {
                 let bits = bus.read_reg(c.id, &hw)? as u8;
-                if bits != 0 {
-                    bus.reboot(c.id)?;
-                    let t = bus.transport().now()
-                        + std::time::Duration::from_secs_f64(2.0 * crate::sim::BOOT_TIME_S);
-                    bus.transport_mut().sleep_until(t);
-                    let _ = bus.transport_mut().discard_input();
-                    done.push(format!(
-                        "joint {} (servo ID {}): {} cleared by a reboot",
-                        j + 1,
-                        c.id,
-                        crate::arm::describe_hw_error(bits)
-                    ));
+                if bits == 0 {
+                    continue;
                 }
+                bus.reboot(c.id)?;
+                let t = bus.transport().now()
+                    + std::time::Duration::from_secs_f64(2.0 * crate::sim::BOOT_TIME_S);
+                bus.transport_mut().sleep_until(t);
+                let _ = bus.transport_mut().discard_input();
+                let now = bus.read_reg(c.id, &hw)? as u8;
+                (
+                    crate::arm::describe_hw_error(bits),
+                    (now != 0).then(|| crate::arm::describe_hw_error(now)),
+                    "a reboot",
+                )
             }
             None => {
                 let _ = bus.ping(c.id)?;
                 let bits = bus.alarm(c.id);
                 let _ = bus.write_reg(c.id, &te, 1);
                 bus.write_reg(c.id, &te, 0)?;
-                if bits != 0 {
-                    done.push(format!(
-                        "joint {} (servo ID {}): {} cleared (torque on and off again)",
-                        j + 1,
-                        c.id,
-                        crate::error::describe_servo_error(crate::Protocol::V1, bits)
-                    ));
+                if bits == 0 {
+                    continue;
                 }
+                // The alarm bits come with every status: ping again for fresh ones.
+                let _ = bus.ping(c.id)?;
+                let now = bus.alarm(c.id);
+                let name = |b| crate::error::describe_servo_error(crate::Protocol::V1, b);
+                (name(bits), (now != 0).then(|| name(now)), "torque on and off again")
             }
-        }
+        };
+        done.push(Cleared {
+            joint: j + 1,
+            id: c.id,
+            alarm: before,
+            how,
+            still: after,
+        });
     }
     let _ = bus.take_alarm();
     Ok(done)
+}
+
+/// What [`recover`] did for one servo that had a latched alarm.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Cleared {
+    /// Joint, 1-based.
+    pub joint: usize,
+    /// Servo ID.
+    pub id: u8,
+    /// The alarm found.
+    pub alarm: String,
+    /// What was done.
+    pub how: &'static str,
+    /// The alarm read again afterwards, if any is still set: not cleared.
+    pub still: Option<String>,
+}
+
+impl std::fmt::Display for Cleared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let who = format!("joint {} (servo ID {})", self.joint, self.id);
+        match &self.still {
+            None => write!(f, "{who}: {} cleared by {}", self.alarm, self.how),
+            Some(now) => write!(
+                f,
+                "{who}: {} NOT cleared by {}: it still reports {now}; remove the cause (a jammed or overloaded joint, the supply) and power the servo off and on",
+                self.alarm, self.how
+            ),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -120,9 +120,32 @@ pub fn find_one<T: Transport>(
         if transport.set_baud(baud).is_err() {
             continue;
         }
-        for protocol in [Protocol::V1, Protocol::V2] {
+        // Only the protocols of a model that has this baud rate; on Protocol 2.0 one
+        // broadcast ping asks every ID at once (253 pings would cost 253 timeouts).
+        let protocols = [Protocol::V1, Protocol::V2].into_iter().filter(|&p| {
+            Model::ALL
+                .iter()
+                .any(|m| m.protocol() == p && m.supports_baud(baud))
+        });
+        for protocol in protocols {
             let mut bus = Bus::new(transport, protocol);
-            let found = bus.scan(0..=252)?;
+            let found = match protocol {
+                Protocol::V1 => bus.scan(0..=252)?,
+                Protocol::V2 => bus
+                    .broadcast_ping()?
+                    .into_iter()
+                    .filter_map(|p| {
+                        let model_number = p.model_number?;
+                        Some(Found {
+                            id: p.id,
+                            protocol,
+                            baud: bus.transport().baud(),
+                            model_number,
+                            model: Model::from_model_number(model_number),
+                        })
+                    })
+                    .collect(),
+            };
             match found.as_slice() {
                 [] => transport = bus.into_transport(),
                 [one] => {
@@ -265,6 +288,16 @@ pub fn apply<T: Transport>(
         return Ok(new_id);
     }
     bus.write_reg(id, &change.register, change.to)?;
+    // An acknowledged write is not a stored one (a locked or worn EEPROM): read it back.
+    let back = bus.read_reg(id, &change.register)?;
+    if back != change.to {
+        return Err(ArmError::Calibration {
+            reason: format!(
+                "servo ID {id} acknowledged {} = {} but reads back {back}: its EEPROM did not take the write (AX-12A: the Lock register is set until power-off; X-series: the torque must be off); power it off and on, then run set-up again",
+                change.register.name, change.to
+            ),
+        });
+    }
     Ok(id)
 }
 
@@ -309,6 +342,27 @@ pub fn centre<T: Transport>(
         if (at - centre_ticks).abs() <= tolerance && bus.read_reg(id, &r.moving)? == 0 {
             break;
         }
+    }
+    // An alarm (every status carries the AX-12A's; the X-series keeps its own register)
+    // means it is not "at its centre", whatever the position says.
+    let bits = match r.hardware_error {
+        Some(hw) => bus.read_reg(id, &hw)? as u8,
+        None => {
+            let _ = bus.ping(id)?;
+            bus.alarm(id)
+        }
+    };
+    if bits != 0 {
+        let _ = bus.write_reg(id, &r.torque_enable, 0);
+        let what = match r.hardware_error {
+            Some(_) => crate::arm::describe_hw_error(bits),
+            None => crate::error::describe_servo_error(Protocol::V1, bits),
+        };
+        return Err(ArmError::Calibration {
+            reason: format!(
+                "servo ID {id} reports {what} after the centring move (stopped at {at} ticks, wanted {centre_ticks}); its torque is off again: free the horn, then `arm-cli clear-alarms` and run set-up again"
+            ),
+        });
     }
     Ok(at)
 }

@@ -79,32 +79,40 @@ pub trait Transport {
     }
 }
 
-impl<T: Transport + ?Sized> Transport for Box<T> {
-    fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        (**self).write_all(bytes)
-    }
-    fn read(&mut self, buf: &mut [u8], deadline: Duration) -> Result<usize, TransportError> {
-        (**self).read(buf, deadline)
-    }
-    fn discard_input(&mut self) -> Result<(), TransportError> {
-        (**self).discard_input()
-    }
-    fn baud(&self) -> u32 {
-        (**self).baud()
-    }
-    fn set_baud(&mut self, baud: u32) -> Result<(), TransportError> {
-        (**self).set_baud(baud)
-    }
-    fn now(&self) -> Duration {
-        (**self).now()
-    }
-    fn sleep_until(&mut self, t: Duration) {
-        (**self).sleep_until(t);
-    }
-    fn latency(&self) -> Duration {
-        (**self).latency()
-    }
+/// A box or a borrow of a transport is one (a borrow: to keep the transport after a
+/// call that takes one by value and fails).
+macro_rules! forward_transport {
+    ($($ty:ty),*) => {$(
+        impl<T: Transport + ?Sized> Transport for $ty {
+            fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+                (**self).write_all(bytes)
+            }
+            fn read(&mut self, buf: &mut [u8], deadline: Duration) -> Result<usize, TransportError> {
+                (**self).read(buf, deadline)
+            }
+            fn discard_input(&mut self) -> Result<(), TransportError> {
+                (**self).discard_input()
+            }
+            fn baud(&self) -> u32 {
+                (**self).baud()
+            }
+            fn set_baud(&mut self, baud: u32) -> Result<(), TransportError> {
+                (**self).set_baud(baud)
+            }
+            fn now(&self) -> Duration {
+                (**self).now()
+            }
+            fn sleep_until(&mut self, t: Duration) {
+                (**self).sleep_until(t);
+            }
+            fn latency(&self) -> Duration {
+                (**self).latency()
+            }
+        }
+    )*};
 }
+
+forward_transport!(Box<T>, &mut T);
 
 /// A serial port (USB2Dynamixel, U2D2, any USB-TTL adapter; also a pseudo-terminal).
 pub struct SerialTransport {
@@ -175,8 +183,10 @@ impl SerialTransport {
 }
 
 /// The reply allowance of a pseudo-terminal (a simulator's or a bridge's), on top of the
-/// wire's timing.
-pub const PTY_LATENCY: Duration = Duration::from_millis(10);
+/// wire's timing. A pseudo-terminal cannot say what is behind it, so this assumes the worst
+/// common case: a bridge to (or a simulation of) an FTDI adapter at its default 16 ms
+/// latency timer, plus the scheduling of the program at the other end.
+pub const PTY_LATENCY: Duration = Duration::from_millis(22);
 
 /// Whether `path` is a pseudo-terminal (Linux `/dev/pts/N`, macOS `/dev/ttysNNN`), after
 /// symbolic links.

@@ -3,7 +3,9 @@
 //! simulator or a serial port. Both are context managers; leaving an `Arm` block turns the
 //! torque off.
 
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use arm_core::Joints;
 use arm_hw::arm::{ArmError as HwArmError, Calibration, DynArm, FollowOptions};
@@ -191,11 +193,9 @@ impl PyBus {
     where
         R: Send,
     {
-        let mut g = self.inner.lock().map_err(|_| poisoned())?;
-        let bus = g
-            .as_mut()
-            .ok_or_else(|| ArmError::new_err("the bus is closed"))?;
-        py.detach(|| f(bus)).map_err(bus_err)
+        // The lock is taken with the GIL released (see `PyArm::with`).
+        py.detach(|| locked(&self.inner, f))
+            .map_err(|e| e.into_py("bus", bus_err))
     }
 }
 
@@ -218,6 +218,17 @@ impl PyBus {
     #[pyo3(signature = (port, baud=1_000_000, protocol=1))]
     fn open(py: Python<'_>, port: &str, baud: u32, protocol: u8) -> PyResult<Self> {
         let p = protocol_of(protocol)?;
+        if !arm_hw::tables::Model::ALL
+            .iter()
+            .any(|m| m.protocol() == p && m.supports_baud(baud))
+        {
+            return Err(bad_arg(
+                "baud",
+                format!(
+                    "{baud} bps is not a rate of any Protocol {protocol} servo; the course arm runs at 1000000 (a factory-fresh XL430: 57600)"
+                ),
+            ));
+        }
         let t = py
             .detach(|| arm_hw::transport::SerialTransport::open(port, baud))
             .map_err(|e| bus_err(BusErr::from(e)))?;
@@ -397,9 +408,10 @@ impl PyBus {
     }
 
     /// Close the port (the simulator is dropped).
-    fn close(&self) -> PyResult<()> {
-        self.inner.lock().map_err(|_| poisoned())?.take();
-        Ok(())
+    fn close(&self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| self.inner.lock().map(|mut g| g.take()).is_ok())
+            .then_some(())
+            .ok_or_else(poisoned)
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {
@@ -407,8 +419,8 @@ impl PyBus {
     }
 
     #[pyo3(signature = (*_args))]
-    fn __exit__(&self, _args: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<bool> {
-        self.close()?;
+    fn __exit__(&self, py: Python<'_>, _args: &Bound<'_, pyo3::types::PyTuple>) -> PyResult<bool> {
+        self.close(py)?;
         Ok(false)
     }
 }
@@ -422,17 +434,78 @@ pub struct PyArm {
 }
 
 impl PyArm {
+    /// Run `f` on the arm with the GIL released; the lock is taken with the GIL released
+    /// too (a thread that waited for the lock holding the GIL would keep the thread inside
+    /// from ever taking the GIL back: two Python threads on one arm froze).
     fn with<R: Send>(
         &self,
         py: Python<'_>,
         f: impl FnOnce(&mut DynArm) -> Result<R, HwArmError> + Send,
     ) -> PyResult<R> {
-        let mut g = self.inner.lock().map_err(|_| poisoned())?;
-        let arm = g
-            .as_mut()
-            .ok_or_else(|| ArmError::new_err("the arm is closed"))?;
-        py.detach(|| f(arm)).map_err(arm_err)
+        py.detach(|| locked(&self.inner, f))
+            .map_err(|e| e.into_py("arm", arm_err))
     }
+
+    /// [`PyArm::with`] for a call that may take long (a motion, a wait): it runs on a
+    /// worker thread while this one checks for Ctrl-C every 20 ms; on a signal the
+    /// motion is stopped through the flag given to `f` (the follower's stop flag) and the
+    /// signal's exception (`KeyboardInterrupt`) is raised once the call has returned.
+    fn with_interruptible<R: Send>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&mut DynArm, Arc<AtomicBool>) -> Result<R, HwArmError> + Send,
+    ) -> PyResult<R> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (signal, out) = py.detach(|| {
+            std::thread::scope(|s| {
+                let flag = Arc::clone(&stop);
+                let worker = s.spawn(move || locked(&self.inner, move |a| f(a, flag)));
+                let mut signal: Option<PyErr> = None;
+                while !worker.is_finished() {
+                    std::thread::sleep(Duration::from_millis(20));
+                    if signal.is_none() {
+                        if let Err(e) = Python::attach(|py| py.check_signals()) {
+                            stop.store(true, Ordering::Relaxed);
+                            signal = Some(e);
+                        }
+                    }
+                }
+                (signal, worker.join())
+            })
+        });
+        match (signal, out) {
+            (Some(e), _) => Err(e),
+            (None, Ok(r)) => r.map_err(|e| e.into_py("arm", arm_err)),
+            (None, Err(_)) => Err(poisoned()),
+        }
+    }
+}
+
+/// Why a call on a shared device did not run or failed.
+enum Locked<E> {
+    Poisoned,
+    Closed,
+    Failed(E),
+}
+
+impl<E> Locked<E> {
+    fn into_py(self, what: &str, err: impl FnOnce(E) -> PyErr) -> PyErr {
+        match self {
+            Locked::Poisoned => poisoned(),
+            Locked::Closed => ArmError::new_err(format!("the {what} is closed")),
+            Locked::Failed(e) => err(e),
+        }
+    }
+}
+
+/// `f` on the device behind `m`, called without the GIL.
+fn locked<T, R, E>(
+    m: &Mutex<Option<T>>,
+    f: impl FnOnce(&mut T) -> Result<R, E>,
+) -> Result<R, Locked<E>> {
+    let mut g = m.lock().map_err(|_| Locked::Poisoned)?;
+    let dev = g.as_mut().ok_or(Locked::Closed)?;
+    f(dev).map_err(Locked::Failed)
 }
 
 fn joints_arg(q: &Bound<'_, PyAny>, name: &str) -> PyResult<Joints> {
@@ -546,7 +619,14 @@ impl PyArm {
         if !(seconds.is_finite() && seconds >= 0.0) {
             return Err(bad_arg("seconds", "must be a finite, non-negative number"));
         }
-        self.with(py, move |a| a.wait(seconds))
+        self.with_interruptible(py, move |a, stop| {
+            // In slices, so that Ctrl-C ends a long wait on a real arm within 50 ms.
+            let end = a.now() + seconds;
+            while !stop.load(Ordering::Relaxed) && a.now() < end {
+                a.wait((end - a.now()).clamp(0.0, 0.05))?;
+            }
+            Ok(())
+        })
     }
 
     /// The bus clock, s.
@@ -568,8 +648,9 @@ impl PyArm {
         if !(duration.is_finite() && duration > 0.0) {
             return Err(bad_arg("duration", "must be a positive number of seconds"));
         }
-        let opts = FollowOptions::new(rate_hz, duration);
-        let rep = self.with(py, move |a| {
+        let mut opts = FollowOptions::new(rate_hz, duration);
+        let rep = self.with_interruptible(py, move |a, stop| {
+            opts.stop = Some(stop);
             a.move_to(&q, duration, Some(&opts)).map_err(|e| e.error)
         })?;
         report(py, &rep)
@@ -631,8 +712,9 @@ impl PyArm {
             }
             (0..r.n).map(|i| Joints::from(r.row::<4>(i))).collect()
         };
-        let opts = FollowOptions::new(rate_hz, (qs.len() - 1) as f64 / rate_hz);
-        let rep = self.with(py, move |a| {
+        let mut opts = FollowOptions::new(rate_hz, (qs.len() - 1) as f64 / rate_hz);
+        let rep = self.with_interruptible(py, move |a, stop| {
+            opts.stop = Some(stop);
             let traj = |t: f64| {
                 let k = ((t * rate_hz).round().max(0.0) as usize).min(qs.len() - 1);
                 qs[k]
@@ -646,15 +728,19 @@ impl PyArm {
     /// fault is latched: then no move), turn the torque off and release the port.
     #[pyo3(signature = (rest = true))]
     fn close(&self, py: Python<'_>, rest: bool) -> PyResult<()> {
-        let mut g = self.inner.lock().map_err(|_| poisoned())?;
-        if let Some(mut a) = g.take() {
-            py.detach(|| {
-                a.release(rest, arm_hw::arm::OnAlarm::ServoOff)
+        py.detach(|| {
+            let Ok(mut g) = self.inner.lock() else {
+                return Err(Locked::Poisoned);
+            };
+            match g.take() {
+                Some(mut a) => a
+                    .release(rest, arm_hw::arm::OnAlarm::ServoOff)
                     .and_then(|_| a.torque_off())
-            })
-            .map_err(arm_err)?;
-        }
-        Ok(())
+                    .map_err(Locked::Failed),
+                None => Ok(()),
+            }
+        })
+        .map_err(|e| e.into_py("arm", arm_err))
     }
 
     fn __enter__(slf: Py<Self>) -> Py<Self> {

@@ -160,14 +160,15 @@ per_q_fn! {
 per_q_fn! {
     /// Stylus pose T40 (problem 1): (4, 4) or (N, 4, 4) homogeneous transform, metres.
     stylus_pose, [4, 4], |m, q, o| {
-        pose_into(&forward(&m, q).stylus(&m), o)
+        // The lean product (no intermediate frames kept): the same values bit for bit.
+        pose_into(&arm_core::fk::stylus_pose(&m, q), o)
     }
 }
 
 per_q_fn! {
     /// Camera pose T50 (problem 1): (4, 4) or (N, 4, 4), metres.
     camera_pose, [4, 4], |m, q, o| {
-        pose_into(&forward(&m, q).camera(&m), o)
+        pose_into(&arm_core::fk::camera_pose(&m, q), o)
     }
 }
 

@@ -11,7 +11,7 @@ pub mod pty;
 mod servo;
 
 pub use line::{Answer, Arrivals, Script, ScriptedTransport};
-pub use servo::{Alarm, BOOT_TIME_S, Motion, SimServo};
+pub use servo::{Alarm, BOOT_TIME_S, Motion, SimServo, Stuck};
 
 use std::time::Duration;
 

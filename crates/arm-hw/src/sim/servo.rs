@@ -78,6 +78,18 @@ pub struct SimServo {
     voltage_out: bool,
     /// Writes carried out per EEPROM address (wear, and what a set-up changed).
     eeprom_writes: Vec<u32>,
+    /// Hostile faults for the host's checks: see [`Stuck`].
+    stuck: Stuck,
+}
+
+/// Faults that a host must notice by reading back (a worn or write-protected EEPROM, a
+/// jammed horn that overloads again at once); none by default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Stuck {
+    /// EEPROM writes are acknowledged without error and not stored.
+    pub eeprom: bool,
+    /// A latched alarm stays latched through torque on/off and reboots.
+    pub alarm: bool,
 }
 
 fn mem_get(mem: &[u8], r: &Register) -> i32 {
@@ -117,6 +129,7 @@ impl SimServo {
             plugged: true,
             eeprom_writes: vec![0; model.table_len()],
             voltage_out: false,
+            stuck: Stuck::default(),
         };
         s.set(&model.roles().id, i32::from(id));
         s.refresh();
@@ -181,6 +194,11 @@ impl SimServo {
 
     fn torque_on(&self) -> bool {
         self.get(&self.model.roles().torque_enable) != 0
+    }
+
+    /// Give it the faults of `stuck` (a hostile servo for the host's read-back checks).
+    pub fn set_stuck(&mut self, stuck: Stuck) {
+        self.stuck = stuck;
     }
 
     /// Move the horn by hand (only with torque off; returns whether it moved).
@@ -415,8 +433,17 @@ impl SimServo {
         let te = self.model.roles().torque_enable;
         let torque_was = self.torque_on();
         let a = usize::from(address);
+        let before = self.stuck.eeprom.then(|| self.mem.clone());
         self.mem[a..a + data.len()].copy_from_slice(data);
         let end = a + data.len();
+        if let Some(before) = before {
+            for r in self.model.table() {
+                let (ra, re) = (usize::from(r.address), usize::from(r.end()));
+                if r.area == Area::Eeprom && ra < end && re > a {
+                    self.mem[ra..re].copy_from_slice(&before[ra..re]);
+                }
+            }
+        }
         for r in self.model.table() {
             let (ra, re) = (usize::from(r.address), usize::from(r.end()));
             if r.area == Area::Eeprom && ra < end && re > a {
@@ -425,7 +452,9 @@ impl SimServo {
         }
         if !torque_was && self.torque_on() && self.model == Model::Ax12a {
             // Re-enabling torque clears the AX-12A's latched overload/overheating shutdown.
-            self.hw_error = 0;
+            if !self.stuck.alarm {
+                self.hw_error = 0;
+            }
         }
         if !self.torque_on()
             && usize::from(te.address) >= a
@@ -476,7 +505,10 @@ impl SimServo {
                 mem_set(&mut self.mem, r, r.default);
             }
         }
-        self.hw_error = 0;
+        if !self.stuck.alarm {
+            self.hw_error = 0;
+        }
+        self.show_alarms();
         self.registered = None;
         self.vel = 0.0;
         self.overload_time = 0.0;

@@ -8,7 +8,7 @@ use arm_hw::doctor::{self, Report};
 use arm_hw::health::Cause;
 use arm_hw::protocol::Protocol;
 use arm_hw::setup::{self, Question};
-use arm_hw::sim::{Motion, ServoBus, SimTransport, Supply};
+use arm_hw::sim::{Motion, ServoBus, SimTransport, Stuck, Supply};
 use arm_hw::tables::{Model, ax12a};
 
 fn yes(_: &Question, _: &setup::ServoInfo) -> bool {
@@ -345,11 +345,67 @@ fn an_overload_is_recovered_in_one_call_without_an_arm() {
         let mut bus = Bus::new(t, protocol);
         let done = arm_hw::health::recover(&mut bus, &cal).unwrap();
         assert_eq!(done.len(), 1, "{done:?}");
+        let line = done[0].to_string();
+        assert!(done[0].still.is_none(), "{line}");
         assert!(
-            done[0].contains("servo ID 2") && done[0].contains("overload"),
-            "{done:?}"
+            line.contains("servo ID 2") && line.contains("overload") && line.contains("cleared"),
+            "{line}"
         );
         assert!(Arm::new(bus, cal).is_ok(), "{protocol}");
+    }
+}
+
+#[test]
+fn an_alarm_that_stays_after_clearing_is_reported_as_not_cleared() {
+    for protocol in [Protocol::V1, Protocol::V2] {
+        let cal = Calibration::course(protocol);
+        let mut t = SimTransport::course_arm(protocol);
+        let s = t.sim().servo_mut(3).unwrap();
+        s.set_stuck(Stuck {
+            alarm: true,
+            ..Stuck::default()
+        });
+        s.raise(arm_hw::sim::Alarm::Overload);
+        let mut bus = Bus::new(t, protocol);
+        let done = arm_hw::health::recover(&mut bus, &cal).unwrap();
+        assert_eq!(done.len(), 1, "{done:?}");
+        let line = done[0].to_string();
+        assert!(done[0].still.is_some(), "{protocol}: {line}");
+        assert!(
+            line.contains("NOT cleared") && line.contains("servo ID 3"),
+            "{line}"
+        );
+        // The arm's own clearing says the same.
+        let mut arm = Arm::simulated(protocol).unwrap();
+        let s = arm.sim().servo_mut(3).unwrap();
+        s.set_stuck(Stuck {
+            alarm: true,
+            ..Stuck::default()
+        });
+        s.raise(arm_hw::sim::Alarm::Overload);
+        let e = arm.clear_alarms().unwrap_err();
+        assert!(matches!(e, ArmError::ServoAlarm { id: 3, .. }), "{e}");
+    }
+}
+
+#[test]
+fn an_eeprom_write_that_does_not_take_fails_the_set_up() {
+    for model in Model::ALL {
+        let cal = Calibration::course(model.protocol());
+        let mut fresh = ServoBus::factory_fresh(model, 1);
+        fresh.servo_mut(1).unwrap().set_stuck(Stuck {
+            eeprom: true,
+            ..Stuck::default()
+        });
+        let t = SimTransport::new(fresh, 1_000_000);
+        let e = match setup::set_up_joint(t, &cal, 0, false, yes) {
+            Ok((_, out)) => panic!("{model}: set-up said done: {out:?}"),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            e.contains("did not take") || e.contains("does not answer"),
+            "{model}: {e}"
+        );
     }
 }
 
@@ -564,4 +620,48 @@ fn the_default_rest_pose_is_within_the_limits_and_a_bad_one_is_refused() {
             .rest,
         None
     );
+}
+
+#[test]
+fn set_up_on_a_bus_where_no_servo_answers_gives_up_within_half_a_minute() {
+    // Every protocol at every standard baud rate: on the virtual clock, the time a
+    // newcomer would wait before the error that says what to check.
+    let t = SimTransport::new(ServoBus::factory_fresh(Model::Ax12a, 0), 1_000_000);
+    let e = match setup::find_one(t, setup::STANDARD_BAUDS) {
+        Ok(_) => panic!("found a servo on an empty bus"),
+        Err(e) => e,
+    };
+    assert!(e.to_string().contains("no servo answers"), "{e}");
+    let mut t = SimTransport::new(ServoBus::factory_fresh(Model::Ax12a, 0), 1_000_000);
+    let start = t.now_s();
+    let _ = setup::find_one(&mut t, setup::STANDARD_BAUDS);
+    let waited = t.now_s() - start;
+    assert!(waited < 30.0, "the empty-bus search took {waited:.1} s");
+}
+
+#[test]
+fn a_servo_in_alarm_is_not_reported_at_its_centre() {
+    for model in Model::ALL {
+        let cal = Calibration::course(model.protocol());
+        let mut fresh = ServoBus::factory_fresh(model, 1);
+        let s = fresh.servo_mut(1).unwrap();
+        s.set_stuck(Stuck {
+            alarm: true,
+            ..Stuck::default()
+        });
+        s.raise(arm_hw::sim::Alarm::Overload);
+        let t = SimTransport::new(fresh, model.baud_rates()[0]);
+        match setup::set_up_joint(t, &cal, 0, false, yes) {
+            Ok((_, out)) => panic!("{model}: set-up said done: {out:?}"),
+            Err(e) if model == Model::Ax12a => {
+                let e = e.to_string();
+                assert!(
+                    e.contains("after the centring move") && e.contains("overload"),
+                    "{e}"
+                );
+            }
+            // The X-series refuses the torque with an alarm latched: an error either way.
+            Err(_) => {}
+        }
+    }
 }
