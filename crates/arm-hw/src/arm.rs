@@ -648,6 +648,44 @@ pub struct FollowReport {
     pub stopped: Option<StopReason>,
 }
 
+impl FollowReport {
+    /// The rate the cycles ran at on the transport's clock, Hz (0 with fewer than two).
+    #[must_use]
+    pub fn cycle_rate_hz(&self) -> f64 {
+        if self.cycles < 2 || self.elapsed_s <= 0.0 {
+            return 0.0;
+        }
+        (self.cycles - 1) as f64 / self.elapsed_s
+    }
+
+    /// A warning when the cycles ran more than 5 % below `rate_hz` (the trajectory then
+    /// took longer than planned), saying why: the bus time per cycle against the period.
+    #[must_use]
+    pub fn rate_warning(&self, rate_hz: f64) -> Option<String> {
+        let rate = self.cycle_rate_hz();
+        if self.cycles < 2 || !(rate_hz > 0.0) || rate >= 0.95 * rate_hz {
+            return None;
+        }
+        let period_ms = 1e3 / rate_hz;
+        let cause = if self.busy_s.mean * 1e3 > 0.8 * period_ms {
+            format!(
+                "each cycle's bus round trip took {:.1} ms on average (max {:.1} ms) against a period of {period_ms:.1} ms; a USB adapter's latency timer is the usual cause (`arm-cli ports` shows it, `arm-cli ports --fix-latency` sets it to 1 ms)",
+                self.busy_s.mean * 1e3,
+                self.busy_s.max * 1e3
+            )
+        } else {
+            format!(
+                "the bus took {:.1} ms a cycle of the {period_ms:.1} ms period, so the host itself was late (a loaded machine)",
+                self.busy_s.mean * 1e3
+            )
+        };
+        Some(format!(
+            "the run fell behind its rate: {rate:.0} cycles/s against {rate_hz:.0} Hz ({} cycles in {:.2} s); {cause}",
+            self.cycles, self.elapsed_s
+        ))
+    }
+}
+
 /// The follower's failure: the error and what had been done until then. The arm was
 /// stopped as [`FollowOptions::on_error`] says.
 #[derive(Debug, thiserror::Error)]

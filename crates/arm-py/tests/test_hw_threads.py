@@ -59,6 +59,9 @@ CTRL_C_IN_FOLLOW = """
 import os, signal, threading, time
 import numpy as np
 import armcore as ac
+# A shell that starts a job in the background ignores SIGINT for it, and Python then
+# installs no handler: put Python's own back, as in a terminal.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 arm = ac.Arm.simulated(1)
 arm.torque_on()
 samples = np.tile(arm.positions(), (999_000, 1))  # hours of virtual time at 100 Hz

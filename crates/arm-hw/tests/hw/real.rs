@@ -210,6 +210,34 @@ fn the_latency_timer_caps_the_loop_rate() {
     assert!(rates[2] < 1000.0 / (4.0 * 16.0) * 1.1, "{rates:?}");
 }
 
+#[test]
+fn a_follow_that_falls_behind_its_rate_says_so_and_why() {
+    let mut warnings = Vec::new();
+    for ms in [0.0, 16.0] {
+        let mut t = SimTransport::course_arm(Protocol::V1);
+        t.set_latency_timer_ms(ms);
+        let mut arm =
+            Arm::new(Bus::new(t, Protocol::V1), Calibration::course(Protocol::V1)).unwrap();
+        arm.torque_on().unwrap();
+        let q = arm.positions().unwrap();
+        let r = arm
+            .follow(|_| q, &FollowOptions::new(100.0, 1.0), |_| {})
+            .unwrap();
+        warnings.push((r.cycle_rate_hz(), r.rate_warning(100.0)));
+    }
+    let (fast, none) = &warnings[0];
+    assert!(none.is_none() && *fast > 95.0, "{warnings:?}");
+    let (slow, warned) = &warnings[1];
+    let w = warned
+        .as_deref()
+        .expect("a warning at a 16 ms latency timer");
+    assert!(*slow < 95.0, "{warnings:?}");
+    assert!(
+        w.contains("latency timer") && w.contains("--fix-latency"),
+        "{w}"
+    );
+}
+
 /// Hold the AX-12A servo of joint 1 (no gravity) at `goal` ticks from 512 and return where
 /// it settles.
 fn settle_ax(motion: Motion, goal: i32, margin: i32, moving_speed: i32) -> (f64, f64) {
