@@ -79,16 +79,20 @@ fn bench(c: &mut Criterion) {
         )
     });
     let cfg = PlanConfig::default();
+    // Each timed plan must be a plan: a failing one would time its early error.
     c.bench_function("circle_plan_default", |b| {
         b.iter(|| {
             plan(black_box(&m), black_box(&cfg))
-                .map(|p| p.deviation)
-                .ok()
+                .expect("the default plan")
+                .deviation
         })
     });
     let mut reused = CirclePlan::empty(&cfg);
     c.bench_function("circle_plan_default_into_reused", |b| {
-        b.iter(|| plan_into(black_box(&m), black_box(&cfg), &mut reused).map(|()| reused.deviation))
+        b.iter(|| {
+            plan_into(black_box(&m), black_box(&cfg), &mut reused).expect("the default plan");
+            reused.deviation
+        })
     });
     let spline = PlanConfig {
         knots: 21,
@@ -99,8 +103,8 @@ fn bench(c: &mut Criterion) {
     c.bench_function("circle_plan_joint_spline_21", |b| {
         b.iter(|| {
             plan(black_box(&m), black_box(&spline))
-                .map(|p| p.deviation)
-                .ok()
+                .expect("the 21-knot joint-spline plan")
+                .deviation
         })
     });
 }

@@ -145,7 +145,7 @@ pub fn run(args: &SetupArgs) -> Result<()> {
         Some(k) => vec![usize::from(k) - 1],
         None => (0..4).collect(),
     };
-    let mut total = 0;
+    let (mut total, mut declined) = (0, 0);
     if args.arm.sim {
         let model = cal.joints[0].model;
         let mut habits = args.arm.habits.clone();
@@ -157,6 +157,7 @@ pub fn run(args: &SetupArgs) -> Result<()> {
             let (back, out) = one(t, &cal, j, args)?;
             t = back;
             total += out.written.len();
+            declined += out.declined.len();
         }
     } else {
         let port = crate::cmd::ports::resolve(args.arm.port.as_deref(), &cal)?.context(
@@ -180,16 +181,15 @@ pub fn run(args: &SetupArgs) -> Result<()> {
             let (back, out) = one(t, &cal, j, args)?;
             t = back;
             total += out.written.len();
+            declined += out.declined.len();
         }
     }
-    println!(
-        "set-up done: {total} EEPROM write(s) in all{}",
-        if total == 0 {
-            " (nothing differed)"
-        } else {
-            ""
-        }
-    );
+    let note = match (total, declined) {
+        (0, 0) => " (nothing differed)".to_owned(),
+        (_, 0) => String::new(),
+        (_, d) => format!("; {d} declined: those cells still differ from the profile"),
+    };
+    println!("set-up done: {total} EEPROM write(s) in all{note}");
     Ok(())
 }
 

@@ -52,6 +52,10 @@ fn setup_brings_four_factory_fresh_servos_into_the_arm() {
     assert!(o.status.success(), "{t}");
     assert!(t.contains("write ID = 2 (now 1) to EEPROM? no"), "{t}");
     assert!(t.contains("0 EEPROM write(s) in all"), "{t}");
+    assert!(
+        t.contains("declined: those cells still differ") && !t.contains("nothing differed"),
+        "{t}"
+    );
 }
 
 #[test]

@@ -63,7 +63,8 @@ pub enum ArmError {
     },
     /// A servo reports a hardware error (overload, overheating, voltage).
     #[error(
-        "joint {joint}: servo ID {id} reports {description}; remove the load or let it cool, then clear it (X-series: reboot; AX-12A: torque on again)"
+        "joint {joint}: servo ID {id} reports {description}; {}, then clear it (`arm-cli clear-alarms`: X-series reboot, AX-12A torque on again)",
+        alarm_fix(description)
     )]
     ServoAlarm {
         /// Joint, 1-based.
@@ -515,6 +516,25 @@ impl core::fmt::Display for Released {
             Released::Held => "the arm holds its position, torque on",
         })
     }
+}
+
+/// What to do about an alarm, from its description: each cause has its own remedy.
+fn alarm_fix(description: &str) -> String {
+    let d = description.to_ascii_lowercase();
+    let mut fixes = Vec::new();
+    if d.contains("voltage") {
+        fixes.push("check the supply (12 V at the servos under load, the cable and the adapter's current limit)");
+    }
+    if d.contains("heat") {
+        fixes.push("let it cool and lighten its duty");
+    }
+    if d.contains("overload") {
+        fixes.push("remove the load or free the jammed joint");
+    }
+    if fixes.is_empty() {
+        fixes.push("remove the cause");
+    }
+    fixes.join("; ")
 }
 
 /// Options of [`Arm::follow`].

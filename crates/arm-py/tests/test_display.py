@@ -3,7 +3,6 @@
 import io
 
 import numpy as np
-import pytest
 
 import armcore
 from armcore import reference as R
@@ -28,7 +27,8 @@ def test_the_plan_shows_its_figures_and_a_figure():
     assert f"{p.deviation_max * 1e3:.4g}" in page
     assert f"{p.condition.max():.4g}" in page
     png = p._repr_png_()
-    pytest.importorskip("matplotlib")
+    # matplotlib is in requirements-dev.txt: this path always runs in `make test`.
+    assert png is not None, "no PNG: is matplotlib installed?"
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     from matplotlib.image import imread
 

@@ -41,12 +41,20 @@ def test_problem8_is_the_mm_condition_number():
     np.testing.assert_allclose(R.problem8(), s[:, 0] / s[:, -1], rtol=1e-10)
 
 
-def test_problem1_and_problem2_references():
-    q = R.problem3()[7]
-    np.testing.assert_allclose(R.problem1(q), ac.stylus_pose(q), atol=0)
-    np.testing.assert_allclose(R.problem1(q, camera=True), ac.camera_pose(q), atol=0)
-    p = ac.tip_position(q)
-    np.testing.assert_allclose(R.problem2(p, 0.0), q, atol=1e-12)
+def test_problem1_and_problem2_references(seed):
+    # Against the seed's own numbers, not against the functions problem1 calls: each of
+    # the 37 configurations puts the tip on its circle target with the stylus horizontal,
+    # and the camera sits at the seed's T45 from frame 4.
+    qs = np.array(seed["problem3_configurations"])
+    targets = np.array(seed["problem3_tip_targets_mm"]) / 1000.0
+    t45 = np.array(seed["problem4_camera_from_frame4_mm"])
+    t45[:3, 3] /= 1000.0
+    for q, target in zip(qs, targets):
+        t = R.problem1(q)
+        np.testing.assert_allclose(t[:3, 3], target, atol=1e-9)
+        np.testing.assert_allclose(t[2, 0], 0.0, atol=1e-9)  # x4 horizontal: pitch 0
+        np.testing.assert_allclose(R.problem1(q, camera=True), t @ t45, atol=1e-12)
+        np.testing.assert_allclose(R.problem2(target, 0.0), q, atol=1e-9)
 
 
 # ------------------------------------------------------------------ compare()

@@ -158,6 +158,8 @@ def test_detect_reports_every_colour_and_group(view):
     px = ac.project(np.array([c for _, c in candies]), view)
     inside = [n for (n, _), p in zip(candies, px) if 20 < p[0] < 1260 and 20 < p[1] < 940]
     assert sum(c == "red" for c in det["colour"]) == inside.count("red")
-    for name in names:
-        assert abs(sum(c == name for c in det["colour"]) - inside.count(name)) <= 1, name
+    # One candy missed at most, summed over the colours: a swap of two colours (two
+    # errors) fails, as a miscount would.
+    errors = {n: sum(c == n for c in det["colour"]) - inside.count(n) for n in names}
+    assert sum(abs(e) for e in errors.values()) <= 1, errors
     assert sum(c in names for c in det["colour"]) >= len(inside) - 1

@@ -693,3 +693,23 @@ fn a_servo_in_alarm_is_not_reported_at_its_centre() {
         }
     }
 }
+
+#[test]
+fn each_alarm_gets_its_own_remedy() {
+    use arm_hw::tables::xl430;
+    let msg = |bits| {
+        ArmError::ServoAlarm {
+            joint: 2,
+            id: 2,
+            bits,
+            description: arm_hw::arm::describe_hw_error(bits),
+        }
+        .to_string()
+    };
+    let v = msg(xl430::HW_INPUT_VOLTAGE);
+    assert!(v.contains("supply") && !v.contains("cool"), "{v}");
+    let h = msg(xl430::HW_OVERHEATING);
+    assert!(h.contains("cool") && !h.contains("supply"), "{h}");
+    let o = msg(xl430::HW_OVERLOAD);
+    assert!(o.contains("load") && o.contains("clear-alarms"), "{o}");
+}
