@@ -683,7 +683,7 @@ impl FollowReport {
     #[must_use]
     pub fn rate_warning(&self, rate_hz: f64) -> Option<String> {
         let rate = self.cycle_rate_hz();
-        if self.cycles < 2 || !(rate_hz > 0.0) || rate >= 0.95 * rate_hz {
+        if self.cycles < 2 || !rate_hz.is_finite() || rate_hz <= 0.0 || rate >= 0.95 * rate_hz {
             return None;
         }
         let period_ms = 1e3 / rate_hz;
