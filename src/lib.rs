@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod cmd;
+pub mod files;
 pub mod live;
 pub mod model_file;
 pub mod plan;

@@ -421,9 +421,16 @@ impl Checker<'_> {
 
 /// Parse and validate a model from TOML text. `origin` names the source in errors.
 pub fn parse_model(text: &str, origin: &str) -> Result<ArmModel, ModelFileError> {
-    let doc: ModelDoc = toml::from_str(text).map_err(|e| ModelFileError::Syntax {
-        origin: origin.to_owned(),
-        message: e.to_string().trim_end().to_owned(),
+    let doc: ModelDoc = crate::files::from_toml(text).map_err(|e| match e {
+        crate::files::TomlError::Length { field, got, want } => ModelFileError::Field {
+            origin: origin.to_owned(),
+            field,
+            reason: format!("{got} values; it takes exactly {want}"),
+        },
+        e => ModelFileError::Syntax {
+            origin: origin.to_owned(),
+            message: e.to_string(),
+        },
     })?;
     let c = Checker { origin };
     for (table, n) in [("joint", doc.joint.len()), ("link", doc.link.len())] {
@@ -523,36 +530,12 @@ pub fn read_model(path: &Path) -> Result<ArmModel, ModelFileError> {
         path: path.to_owned(),
         source,
     };
-    let text = read_bounded(path, MAX_MODEL_FILE_BYTES).map_err(io)?;
+    let text = crate::files::read_text(path, MAX_MODEL_FILE_BYTES).map_err(io)?;
     parse_model(&text, &path.display().to_string())
 }
 
 /// The largest model file read, bytes (a model file is about 3 KB).
 pub const MAX_MODEL_FILE_BYTES: u64 = 1 << 20;
-
-/// Read a text file of at most `limit` bytes: a larger file (or an endless one such as
-/// `/dev/zero`) is refused after `limit` bytes instead of filling memory; a folder is
-/// named as one.
-pub fn read_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
-    use std::io::Read as _;
-    if path.is_dir() {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::IsADirectory,
-            "it is a folder, not a file; give the path of a file",
-        ));
-    }
-    let mut text = String::new();
-    std::fs::File::open(path)?
-        .take(limit + 1)
-        .read_to_string(&mut text)?;
-    if text.len() as u64 > limit {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::FileTooLarge,
-            format!("longer than {limit} bytes; is it the right file?"),
-        ));
-    }
-    Ok(text)
-}
 
 /// The model of `--model FILE` when given, else the built-in DTU arm.
 pub fn load_model(path: Option<&Path>) -> Result<ArmModel, ModelFileError> {

@@ -80,7 +80,7 @@ struct Row {
 fn params_of(a: &DetectArgs) -> Result<DetectorParams> {
     let mut params = match &a.params {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
+            let text = crate::files::read_text(p, crate::files::MAX_SETTINGS_BYTES)
                 .with_context(|| format!("cannot read detector settings {}", p.display()))?;
             serde_json::from_str(&text).with_context(|| {
                 format!(
@@ -270,12 +270,13 @@ struct EvalRow {
 /// the counted / labelled numbers, then the summary.
 fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
     let lpath = dir.join("labels.json");
-    let text = std::fs::read_to_string(&lpath).with_context(|| {
-        format!(
-            "cannot read {}: --eval needs DIR/labels.json",
-            lpath.display()
-        )
-    })?;
+    let text =
+        crate::files::read_text(&lpath, crate::files::MAX_SETTINGS_BYTES).with_context(|| {
+            format!(
+                "cannot read {}: --eval needs DIR/labels.json",
+                lpath.display()
+            )
+        })?;
     let labels: std::collections::BTreeMap<
         String,
         std::collections::BTreeMap<String, serde_json::Value>,

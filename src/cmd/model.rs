@@ -2,8 +2,6 @@
 
 use std::path::PathBuf;
 
-use std::io::Read as _;
-
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use serde_json::{Value, json};
@@ -62,9 +60,7 @@ pub fn run(args: &ModelArgs) -> Result<()> {
         }
         ModelCommand::Eval { file } => {
             let model = model_file::load_model(file.as_deref())?;
-            let mut input = String::new();
-            std::io::stdin()
-                .read_to_string(&mut input)
+            let input = crate::files::read_stdin(crate::files::MAX_STDIN_BYTES)
                 .context("cannot read standard input")?;
             let qs: Vec<[f64; 4]> = serde_json::from_str(&input)
                 .context("standard input must be a JSON list of [q1, q2, q3, q4] in rad")?;

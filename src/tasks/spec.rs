@@ -40,10 +40,10 @@ fn check_range(field: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<
 
 /// Read a task from a TOML file; unknown fields are refused, missing ones take their
 /// defaults.
-pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path)
+pub fn load<T: DeserializeOwned + Serialize>(path: &Path) -> Result<T> {
+    let text = crate::files::read_text(path, crate::files::MAX_SETTINGS_BYTES)
         .with_context(|| format!("cannot read the task file {}", path.display()))?;
-    toml::from_str(&text).map_err(|e| {
+    crate::files::from_toml(&text).map_err(|e| {
         anyhow::anyhow!(
             "task file {}: {}",
             path.display(),

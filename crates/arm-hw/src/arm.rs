@@ -195,7 +195,11 @@ pub struct Calibration {
     pub baud: u32,
     /// The rest pose, rad (q1..q4): where the arm goes, gently, before its torque is turned
     /// off at the end of a run ([`Arm::rest`]). Absent: [`DEFAULT_REST`] within the limits.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "four_angles"
+    )]
     pub rest: Option<[f64; 4]>,
     /// Joints 1-4, base to wrist.
     #[serde(deserialize_with = "four_joints")]
@@ -210,6 +214,16 @@ fn four_joints<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[JointCalibrati
         serde::de::Error::custom(format!(
             "{n} [[joints]] tables; the arm has 4 (base to wrist), give exactly 4"
         ))
+    })
+}
+
+/// Exactly four angles: serde refuses fewer, but under the toml crate a fifth would be
+/// dropped without a word.
+fn four_angles<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 4]>, D::Error> {
+    let v: Vec<f64> = Deserialize::deserialize(d)?;
+    let n = v.len();
+    v.try_into().map(Some).map_err(|_| {
+        serde::de::Error::custom(format!("rest: {n} angles; give exactly 4 (q1..q4, rad)"))
     })
 }
 

@@ -34,7 +34,9 @@ fn task_err(e: anyhow::Error) -> PyErr {
 
 /// A task from Python: `None` (the default), a dict of its fields (nested dicts for the
 /// tables), or the path (str or `os.PathLike`) of a TOML file. Unknown fields are refused, naming them.
-fn task_from<T: DeserializeOwned + Default>(task: Option<&Bound<'_, PyAny>>) -> PyResult<T> {
+fn task_from<T: DeserializeOwned + serde::Serialize + Default>(
+    task: Option<&Bound<'_, PyAny>>,
+) -> PyResult<T> {
     let Some(task) = task else {
         return Ok(T::default());
     };

@@ -36,7 +36,7 @@ pub struct Intrinsics {
     /// Principal point row, px.
     pub cy: f64,
     /// OpenCV distortion `(k1, k2, p1, p2, k3)`; zeros for an ideal pinhole.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::error::exact")]
     pub distortion: [f64; 5],
 }
 

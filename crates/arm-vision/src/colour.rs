@@ -43,6 +43,7 @@ pub struct ColourClass {
     /// The candy colour.
     pub colour: CandyColour,
     /// Prototype colours, normalised (B, G, R) 0..255 (paper = [`PAPER_LEVEL`]).
+    #[serde(deserialize_with = "crate::error::exact_each")]
     pub prototypes_bgr: Vec<[u8; 3]>,
     /// Pixels of a region darker (max channel) than this fraction of the region's median
     /// are the shadow lines between touching candies and are cut before splitting
@@ -60,6 +61,7 @@ fn default_shadow_cut() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct ColourModel {
     /// Prototype colours of the background (paper, shadows, rims), normalised (B, G, R).
+    #[serde(deserialize_with = "crate::error::exact_each")]
     pub background_bgr: Vec<[u8; 3]>,
     /// The candy classes (at most 254).
     pub classes: Vec<ColourClass>,

@@ -32,8 +32,10 @@ use arm_core::Pose;
 #[serde(deny_unknown_fields)]
 pub struct HsvRange {
     /// Lowest (H, S, V) kept.
+    #[serde(deserialize_with = "crate::error::exact")]
     pub lower: [u8; 3],
     /// Highest (H, S, V) kept.
+    #[serde(deserialize_with = "crate::error::exact")]
     pub upper: [u8; 3],
 }
 

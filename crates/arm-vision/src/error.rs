@@ -182,11 +182,60 @@ pub(crate) fn finite(what: &'static str, x: f64) -> Result<f64> {
     }
 }
 
-/// The text of the file at `path`, or [`Error::Io`].
+/// The largest settings file read (colour model, intrinsics), bytes.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
+
+/// The text of the file at `path`, at most [`MAX_FILE_BYTES`] (an endless file such as
+/// `/dev/zero` is refused after them), or [`Error::Io`].
 pub(crate) fn read_text(path: &std::path::Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|source| Error::Io {
+    use std::io::Read as _;
+    let io = |source| Error::Io {
         action: "cannot read",
         path: path.to_path_buf(),
         source,
-    })
+    };
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_string(&mut text))
+        .map_err(io)?;
+    if text.len() as u64 > MAX_FILE_BYTES {
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::FileTooLarge,
+            format!("longer than {MAX_FILE_BYTES} bytes; is it the right file?"),
+        )));
+    }
+    Ok(text)
+}
+
+/// A fixed-length array read strictly: serde refuses a shorter one, but under the toml
+/// crate a longer one is cut to its first `N` values without a word.
+pub(crate) fn exact<'de, D, T, const N: usize>(d: D) -> core::result::Result<[T; N], D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::Deserialize<'de>,
+{
+    let v: Vec<T> = serde::Deserialize::deserialize(d)?;
+    let n = v.len();
+    v.try_into()
+        .map_err(|_| serde::de::Error::custom(format!("{n} values; it takes exactly {N}")))
+}
+
+/// A list of fixed-length arrays, each read as [`exact`].
+pub(crate) fn exact_each<'de, D, T, const N: usize>(
+    d: D,
+) -> core::result::Result<Vec<[T; N]>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::Deserialize<'de>,
+{
+    let v: Vec<Vec<T>> = serde::Deserialize::deserialize(d)?;
+    v.into_iter()
+        .enumerate()
+        .map(|(i, row)| {
+            let n = row.len();
+            row.try_into().map_err(|_| {
+                serde::de::Error::custom(format!("item {i}: {n} values; it takes exactly {N}"))
+            })
+        })
+        .collect()
 }
