@@ -16,6 +16,9 @@ pub struct RecoverArgs {
     /// Where to write the recovered recording.
     #[arg(long, value_name = "FIXED.mcap")]
     pub out: PathBuf,
+    /// Replace `--out` if it exists (never the recording itself).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The summary printed after a recovery.
@@ -39,20 +42,30 @@ pub fn summary_text(input: &str, output: &str, rec: &Recovery) -> String {
             rec.orphans
         ));
     }
-    match (&rec.damage, rec.complete) {
-        (Some(why), _) => text.push_str(&format!(
-            "the recording was cut short after {} bytes ({why}); everything before the damage was kept\n",
+    for why in &rec.damaged {
+        text.push_str(&format!("  damaged: {why}\n"));
+    }
+    match (&rec.damage, rec.complete, rec.damaged.len()) {
+        (Some(why), _, _) => text.push_str(&format!(
+            "the recording was cut short after {} bytes ({why}); everything sound before the damage was kept\n",
             rec.bytes_read
         )),
-        (None, true) => text.push_str("the recording was complete; it was rewritten as it was\n"),
-        (None, false) => text.push_str("the recording had no footer; everything in it was kept\n"),
+        (None, true, 0) => {
+            text.push_str("the recording was complete; it was rewritten as it was\n");
+        }
+        (None, _, n @ 1..) => text.push_str(&format!(
+            "the recording is damaged: {n} damaged record(s) left out, everything else kept\n"
+        )),
+        (None, false, _) => {
+            text.push_str("the recording had no footer; everything in it was kept\n");
+        }
     }
     text
 }
 
 /// Run `arm-cli recover`.
 pub fn run(args: &RecoverArgs) -> Result<()> {
-    let rec = recover(&args.input, &args.out)?;
+    let rec = recover(&args.input, &args.out, args.force)?;
     print!(
         "{}",
         summary_text(

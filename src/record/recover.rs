@@ -2,9 +2,17 @@
 //! disk) as a complete MCAP file, with a summary and indexes, so that every reader opens it.
 //!
 //! The damaged file is read as a stream, record after record, up to the first record that
-//! is cut short or damaged (usually the chunk being written when the writer died). Schemas,
-//! channels, messages, metadata and attachments read before that point are written again;
-//! the old file's indexes and summary, if any, are rebuilt by the writer.
+//! is cut short or whose framing is damaged (usually the chunk being written when the writer
+//! died). Schemas, channels, messages, metadata and attachments read before that point are
+//! written again; the old file's indexes and summary, if any, are rebuilt by the writer. A
+//! record whose framing holds but whose content is damaged (a chunk whose CRC fails, an
+//! attachment whose CRC fails) is left out, named in [`Recovery::damaged`], and reading goes
+//! on after it: damage is reported, never rewritten with fresh CRCs as if it were sound.
+//!
+//! [`recover`] writes to a new file beside the output and renames it into place only when
+//! everything was written, so an existing file is never lost on a failure; it refuses to
+//! replace an existing output without `force`, and refuses the input itself (by device and
+//! inode, so a hard link or a symlink to the input is caught too).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -36,6 +44,9 @@ pub enum RecoverError {
     /// The output would overwrite the input.
     #[error("--out {0} is the recording itself; choose another file")]
     SameFile(PathBuf),
+    /// The output exists and `force` was not given.
+    #[error("--out {0} exists; choose another file, or give --force to replace it")]
+    Exists(PathBuf),
     /// The output cannot be created.
     #[error("cannot create {path}: {source}; check the folder exists and is writable")]
     Create {
@@ -68,6 +79,8 @@ pub struct Recovery {
     pub complete: bool,
     /// Why reading stopped early (the damage), when it did.
     pub damage: Option<String>,
+    /// Every damaged record left out while reading went on (a chunk whose CRC fails, ...).
+    pub damaged: Vec<String>,
 }
 
 impl Recovery {
@@ -119,22 +132,34 @@ impl Ids {
     }
 }
 
-/// Read `input` (an MCAP stream, possibly cut short) and write what it holds, up to the
-/// first damage, to `output` as a complete MCAP file.
-pub fn recover_stream<R: Read, W: Write + Seek>(
+/// Read `input` (an MCAP stream, possibly cut short or damaged) and write what it holds, up
+/// to the first damage to its framing, to `output` as a complete MCAP file; damaged records
+/// whose framing holds are left out and listed in [`Recovery::damaged`].
+///
+/// The schemas and channels of the file's summary section, when its footer reads, are known
+/// from the start: messages whose chunk of definitions was damaged are still kept.
+pub fn recover_stream<R: Read + Seek, W: Write + Seek>(
     mut input: R,
     output: W,
 ) -> Result<(Recovery, W), RecoverError> {
+    let mut ids = summary_ids(&mut input).unwrap_or_default();
+    input
+        .seek(std::io::SeekFrom::Start(0))
+        .map_err(|source| RecoverError::Read {
+            path: PathBuf::from("the input"),
+            source,
+        })?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_end_magic(false)
+            .with_emit_chunks(true)
             .with_record_length_limit(RECORD_LIMIT),
     );
     let mut rec = Recovery::default();
-    let mut ids = Ids::default();
     let mut writer: Option<mcap::Writer<W>> = None;
     let mut output = Some(output);
     let mut eof = false;
+    let mut chunks = 0usize;
     while let Some(event) = reader.next_event() {
         let (opcode, data) = match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -160,6 +185,16 @@ pub fn recover_stream<R: Read, W: Write + Seek>(
         };
         let record = match mcap::parse_record(opcode, data) {
             Ok(r) => r,
+            Err(e) if writer.is_some() => {
+                // The framing held (the record's length led to the next one): leave this
+                // record out and read on.
+                rec.damaged.push(format!(
+                    "{} before byte {}: {e}; left out",
+                    record_name(opcode),
+                    rec.bytes_read
+                ));
+                continue;
+            }
             Err(e) => {
                 rec.damage = Some(e.to_string());
                 break;
@@ -179,53 +214,22 @@ pub fn recover_stream<R: Read, W: Write + Seek>(
             );
             continue;
         };
-        match record {
-            Record::Schema { header, data } => {
-                ids.schemas_in.entry(header.id).or_insert((
-                    header.name,
-                    header.encoding,
-                    data.into_owned(),
-                ));
-            }
-            Record::Channel(ch) => {
-                ids.channels_in.entry(ch.id).or_insert(ch);
-            }
-            Record::Message { header, data } => match ids.channel(w, header.channel_id)? {
-                Some((out, topic)) => {
-                    let t = header.log_time;
-                    w.write_to_known_channel(
-                        &MessageHeader {
-                            channel_id: out,
-                            ..header
-                        },
-                        &data,
-                    )?;
-                    let (lo, hi) = &mut rec.time_range_ns;
-                    if rec.messages.is_empty() {
-                        (*lo, *hi) = (t, t);
-                    } else {
-                        (*lo, *hi) = ((*lo).min(t), (*hi).max(t));
+        if let Record::Chunk { header, .. } = record {
+            chunks += 1;
+            match chunk_records(data) {
+                Ok(records) => {
+                    for r in records {
+                        write_record(w, &mut ids, &mut rec, r)?;
                     }
-                    *rec.messages.entry(topic).or_insert(0) += 1;
                 }
-                None => rec.orphans += 1,
-            },
-            Record::Metadata(m) => {
-                w.write_metadata(&m)?;
-                rec.metadata += 1;
+                Err(e) => rec.damaged.push(format!(
+                    "chunk {chunks} (log times {:.3} to {:.3} s): {e}; its messages were left out",
+                    header.message_start_time as f64 / 1e9,
+                    header.message_end_time as f64 / 1e9,
+                )),
             }
-            Record::Attachment { header, data, .. } => {
-                w.attach(&mcap::Attachment {
-                    log_time: header.log_time,
-                    create_time: header.create_time,
-                    name: header.name,
-                    media_type: header.media_type,
-                    data,
-                })?;
-                rec.attachments += 1;
-            }
-            Record::Footer(_) => rec.complete = true,
-            _ => {}
+        } else {
+            write_record(w, &mut ids, &mut rec, record)?;
         }
     }
     let Some(mut w) = writer else {
@@ -233,6 +237,180 @@ pub fn recover_stream<R: Read, W: Write + Seek>(
     };
     w.finish()?;
     Ok((rec, w.into_inner()))
+}
+
+/// The largest summary section read for its schemas and channels, bytes.
+const SUMMARY_LIMIT: u64 = 64 << 20;
+
+/// The schemas and channels of the summary section of `input`, found through its footer;
+/// None when the footer or the summary does not read.
+fn summary_ids<R: Read + Seek>(input: &mut R) -> Option<Ids> {
+    use std::io::SeekFrom;
+    // Footer: opcode, length (20), summary start, summary offset start, CRC; then the magic.
+    const TAIL: u64 = 1 + 8 + 20 + 8;
+    let len = input.seek(SeekFrom::End(0)).ok()?;
+    if len < TAIL + 8 {
+        return None;
+    }
+    input.seek(SeekFrom::Start(len - TAIL)).ok()?;
+    let mut tail = [0u8; TAIL as usize];
+    input.read_exact(&mut tail).ok()?;
+    if tail[0] != mcap::records::op::FOOTER || &tail[29..] != mcap::MAGIC {
+        return None;
+    }
+    let start = u64::from_le_bytes(tail[9..17].try_into().ok()?);
+    if start == 0 || start >= len - TAIL || len - TAIL - start > SUMMARY_LIMIT {
+        return None;
+    }
+    input.seek(SeekFrom::Start(start)).ok()?;
+    let mut summary = Vec::new();
+    input
+        .take(len - TAIL - start)
+        .read_to_end(&mut summary)
+        .ok()?;
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_record_length_limit(SUMMARY_LIMIT as usize),
+    );
+    let mut ids = Ids::default();
+    let mut fed = 0;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let n = need.min(summary.len() - fed);
+                reader.insert(n).copy_from_slice(&summary[fed..fed + n]);
+                reader.notify_read(n);
+                fed += n;
+            }
+            Ok(LinearReadEvent::Record { data, opcode }) => {
+                match mcap::parse_record(opcode, data) {
+                    Ok(Record::Schema { header, data }) => {
+                        ids.schemas_in.entry(header.id).or_insert((
+                            header.name,
+                            header.encoding,
+                            data.into_owned(),
+                        ));
+                    }
+                    Ok(Record::Channel(ch)) => {
+                        ids.channels_in.entry(ch.id).or_insert(ch);
+                    }
+                    _ => {}
+                }
+            }
+            // What was read before the damage is kept.
+            Err(_) => break,
+        }
+    }
+    Some(ids)
+}
+
+fn record_name(opcode: u8) -> String {
+    use mcap::records::op;
+    match opcode {
+        op::ATTACHMENT => "an attachment".to_owned(),
+        op::METADATA => "a metadata record".to_owned(),
+        op::MESSAGE => "a message".to_owned(),
+        op::SCHEMA => "a schema".to_owned(),
+        op::CHANNEL => "a channel".to_owned(),
+        op::CHUNK => "a chunk".to_owned(),
+        _ => format!("a record (opcode {opcode:#04x})"),
+    }
+}
+
+/// Every record of the chunk whose record body is `body`, or why the chunk is damaged (its
+/// CRC fails, it does not decompress, a length in it is over [`RECORD_LIMIT`]): the CRC is
+/// checked before any record is read, so nothing of a damaged chunk is kept.
+fn chunk_records(body: &[u8]) -> Result<Vec<Record<'static>>, String> {
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECORD_LIMIT),
+    );
+    let mut framed = Vec::with_capacity(9 + body.len());
+    framed.push(mcap::records::op::CHUNK);
+    framed.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    framed.extend_from_slice(body);
+    let mut fed = 0;
+    let mut records = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(framed.len() - fed);
+                reader.insert(n).copy_from_slice(&framed[fed..fed + n]);
+                reader.notify_read(n);
+                fed += n;
+            }
+            LinearReadEvent::Record { data, opcode } => records.push(
+                mcap::parse_record(opcode, data)
+                    .map_err(|e| e.to_string())?
+                    .into_owned(),
+            ),
+        }
+    }
+    Ok(records)
+}
+
+/// Write one record read from the input (schemas and channels are kept until a message
+/// uses them).
+fn write_record<W: Write + Seek>(
+    w: &mut mcap::Writer<W>,
+    ids: &mut Ids,
+    rec: &mut Recovery,
+    record: Record<'_>,
+) -> Result<(), RecoverError> {
+    match record {
+        Record::Schema { header, data } => {
+            ids.schemas_in.entry(header.id).or_insert((
+                header.name,
+                header.encoding,
+                data.into_owned(),
+            ));
+        }
+        Record::Channel(ch) => {
+            ids.channels_in.entry(ch.id).or_insert(ch);
+        }
+        Record::Message { header, data } => match ids.channel(w, header.channel_id)? {
+            Some((out, topic)) => {
+                let t = header.log_time;
+                w.write_to_known_channel(
+                    &MessageHeader {
+                        channel_id: out,
+                        ..header
+                    },
+                    &data,
+                )?;
+                let (lo, hi) = &mut rec.time_range_ns;
+                if rec.messages.is_empty() {
+                    (*lo, *hi) = (t, t);
+                } else {
+                    (*lo, *hi) = ((*lo).min(t), (*hi).max(t));
+                }
+                *rec.messages.entry(topic).or_insert(0) += 1;
+            }
+            None => rec.orphans += 1,
+        },
+        Record::Metadata(m) => {
+            w.write_metadata(&m)?;
+            rec.metadata += 1;
+        }
+        Record::Attachment { header, data, .. } => {
+            w.attach(&mcap::Attachment {
+                log_time: header.log_time,
+                create_time: header.create_time,
+                name: header.name,
+                media_type: header.media_type,
+                data,
+            })?;
+            rec.attachments += 1;
+        }
+        Record::Footer(_) => rec.complete = true,
+        _ => {}
+    }
+    Ok(())
 }
 
 fn read_some<R: Read>(input: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
@@ -244,45 +422,64 @@ fn read_some<R: Read>(input: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
     }
 }
 
-/// Recover `input` into `output` (which must not be `input`).
-pub fn recover(input: &Path, output: &Path) -> Result<Recovery, RecoverError> {
+/// Recover `input` into `output`: never onto `input` (same device and inode), never over an
+/// existing `output` unless `force`, and an existing `output` is untouched on a failure (the
+/// recovery is written beside it and renamed into place at the end).
+pub fn recover(input: &Path, output: &Path, force: bool) -> Result<Recovery, RecoverError> {
+    use std::os::unix::fs::MetadataExt as _;
     let file = File::open(input).map_err(|source| RecoverError::Read {
         path: input.to_owned(),
         source,
     })?;
-    if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize())
-        && a == b
-    {
-        return Err(RecoverError::SameFile(output.to_owned()));
-    }
-    let out = File::create(output).map_err(|source| RecoverError::Create {
-        path: output.to_owned(),
+    let input_meta = file.metadata().map_err(|source| RecoverError::Read {
+        path: input.to_owned(),
         source,
     })?;
-    let result = recover_stream(std::io::BufReader::new(file), BufWriter::new(out));
-    if result.is_err() {
-        // Leave no half-written output behind.
-        std::fs::remove_file(output).ok();
+    match std::fs::metadata(output) {
+        Ok(m) if m.dev() == input_meta.dev() && m.ino() == input_meta.ino() => {
+            return Err(RecoverError::SameFile(output.to_owned()));
+        }
+        Ok(_) if !force => return Err(RecoverError::Exists(output.to_owned())),
+        _ => {}
     }
-    let (rec, out) = result.map_err(|e| match e {
-        RecoverError::NotMcap(_) => RecoverError::NotMcap(input.to_owned()),
-        RecoverError::Read { source, .. } => RecoverError::Read {
-            path: input.to_owned(),
-            source,
-        },
-        e => e,
-    })?;
-    out.into_inner()
-        .map_err(|e| RecoverError::Create {
-            path: output.to_owned(),
-            source: e.into_error(),
-        })?
-        .sync_all()
-        .map_err(|source| RecoverError::Create {
-            path: output.to_owned(),
-            source,
-        })?;
-    Ok(rec)
+    let create = |source| RecoverError::Create {
+        path: output.to_owned(),
+        source,
+    };
+    let name = output
+        .file_name()
+        .ok_or_else(|| create(std::io::Error::other("it names no file")))?;
+    let mut temp_name = std::ffi::OsString::from(".");
+    temp_name.push(name);
+    temp_name.push(format!(".recover-{}.tmp", std::process::id()));
+    let temp = output.with_file_name(temp_name);
+    let out = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&temp)
+        .map_err(create)?;
+    let result = recover_stream(std::io::BufReader::new(file), BufWriter::new(out))
+        .map_err(|e| match e {
+            RecoverError::NotMcap(_) => RecoverError::NotMcap(input.to_owned()),
+            RecoverError::Read { source, .. } => RecoverError::Read {
+                path: input.to_owned(),
+                source,
+            },
+            e => e,
+        })
+        .and_then(|(rec, out)| {
+            out.into_inner()
+                .map_err(|e| create(e.into_error()))?
+                .sync_all()
+                .map_err(create)?;
+            std::fs::rename(&temp, output).map_err(create)?;
+            Ok(rec)
+        });
+    if result.is_err() {
+        // Leave no half-written output behind; whatever was at `output` stays.
+        std::fs::remove_file(&temp).ok();
+    }
+    result
 }
 
 #[cfg(test)]
@@ -306,7 +503,11 @@ mod tests {
     }
 
     fn recover_bytes(bytes: &[u8]) -> (Recovery, Vec<u8>) {
-        let (rec, out) = recover_stream(bytes, std::io::Cursor::new(Vec::new())).expect("recovers");
+        let (rec, out) = recover_stream(
+            std::io::Cursor::new(bytes),
+            std::io::Cursor::new(Vec::new()),
+        )
+        .expect("recovers");
         (rec, out.into_inner())
     }
 
@@ -392,14 +593,111 @@ mod tests {
         let bad = dir.join("bad.mcap");
         std::fs::write(&bad, b"not an mcap file at all").unwrap();
         let out = dir.join("out.mcap");
-        let e = recover(&bad, &out).unwrap_err();
+        let e = recover(&bad, &out, false).unwrap_err();
         assert!(e.to_string().contains("is not an MCAP recording"), "{e}");
         assert!(!out.exists());
-        let e = recover(&bad, &bad).unwrap_err();
+        let e = recover(&bad, &bad, true).unwrap_err();
         assert!(e.to_string().contains("is the recording itself"), "{e}");
         assert_eq!(std::fs::read(&bad).unwrap(), b"not an mcap file at all");
-        let e = recover(&dir.join("missing.mcap"), &out).unwrap_err();
+        let e = recover(&dir.join("missing.mcap"), &out, false).unwrap_err();
         assert!(e.to_string().contains("cannot read"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// Every message of a file as (topic, log time, bytes), read without the summary.
+    fn messages_of(bytes: &[u8]) -> Vec<(String, u64, Vec<u8>)> {
+        mcap::MessageStream::new(bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_damaged_chunk_is_reported_left_out_and_the_chunks_after_it_kept() {
+        let dir = std::env::temp_dir().join(format!("arm-recover-crc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("whole.mcap");
+        // Flushed every 0.5 s: a chunk per half second, 6 of them.
+        let rec = still_recording(
+            &path,
+            FLUSH_NS,
+            (0..300).map(|k| k * CYCLE_NS),
+            Joints::zeros(),
+        );
+        rec.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let original = messages_of(&bytes);
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert!(summary.chunk_indexes.len() >= 3);
+        for (i, c) in summary.chunk_indexes.iter().enumerate() {
+            for back in [
+                1,
+                c.compressed_size / 2,
+                c.compressed_size.saturating_sub(8),
+            ] {
+                let at = (c.chunk_start_offset + c.chunk_length - back.max(1)) as usize;
+                let mut b = bytes.clone();
+                b[at] ^= 0x10;
+                let (r, fixed) = recover_bytes(&b);
+                assert!(r.damage.is_none(), "chunk {i}, byte {at}: {:?}", r.damage);
+                assert_eq!(r.damaged.len(), 1, "chunk {i}, byte {at}: {:?}", r.damaged);
+                assert!(
+                    r.damaged[0].contains(&format!("chunk {}", i + 1)),
+                    "{:?}",
+                    r.damaged
+                );
+                // Nothing altered is written as sound; every other chunk is kept.
+                let got = messages_of(&fixed);
+                assert!(
+                    got.iter().all(|m| original.contains(m)),
+                    "chunk {i}, byte {at}"
+                );
+                assert!(got.len() < original.len());
+                assert!(got.len() as u64 == r.message_count());
+                let in_chunk = original
+                    .iter()
+                    .filter(|m| (c.message_start_time..=c.message_end_time).contains(&m.1))
+                    .count();
+                assert!(
+                    got.len() + in_chunk >= original.len(),
+                    "{} of {}, {in_chunk} in the chunk",
+                    got.len(),
+                    original.len()
+                );
+            }
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_damaged_attachment_is_left_out_and_every_message_kept() {
+        let dir = std::env::temp_dir().join(format!("arm-recover-att-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("whole.mcap");
+        let rec = still_recording(
+            &path,
+            FLUSH_NS,
+            (0..300).map(|k| k * CYCLE_NS),
+            Joints::zeros(),
+        );
+        rec.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let original = messages_of(&bytes);
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        let a = &summary.attachment_indexes[0];
+        let mut b = bytes.clone();
+        b[(a.offset + a.length / 2) as usize] ^= 0x01;
+        let (r, fixed) = recover_bytes(&b);
+        assert_eq!(r.attachments, 0);
+        assert!(
+            r.damaged.len() == 1 && r.damaged[0].contains("attachment"),
+            "{:?}",
+            r.damaged
+        );
+        assert_eq!(messages_of(&fixed), original);
         std::fs::remove_dir_all(&dir).ok();
     }
 }
