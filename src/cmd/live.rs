@@ -123,6 +123,18 @@ pub fn recording_json(bytes: &[u8], file: &Path) -> Result<String> {
             file.display()
         );
     }
+    // Read through `recover`, whose reader bounds every length and checks every chunk's
+    // CRC before using it: a damaged file (one flipped bit) shows what is sound in it, and
+    // its damage is named, instead of aborting on an allocation sized from a damaged length.
+    let (rec, sound) = crate::record::recover::recover_stream(
+        std::io::Cursor::new(bytes),
+        std::io::Cursor::new(Vec::new()),
+    )
+    .with_context(|| format!("{} is not a readable MCAP file", file.display()))?;
+    for why in rec.damage.iter().chain(&rec.damaged) {
+        eprintln!("{}: damaged: {why}; showing the rest", file.display());
+    }
+    let bytes = &sound.into_inner()[..];
     let model = recorded_model(bytes);
     let stream = mcap::MessageStream::new(bytes)
         .with_context(|| format!("{} is not an MCAP file", file.display()))?;
@@ -156,7 +168,7 @@ pub fn recording_json(bytes: &[u8], file: &Path) -> Result<String> {
 /// # Errors
 /// The file cannot be read or shown; the address is bad or taken.
 pub fn view(args: &ViewArgs) -> Result<()> {
-    let bytes = std::fs::read(&args.file)
+    let bytes = crate::files::read_bytes(&args.file, crate::files::MAX_RECORDING_BYTES)
         .with_context(|| format!("cannot read {}", args.file.display()))?;
     let json = recording_json(&bytes, &args.file)?;
     let pages = Arc::new(Pages::default());
