@@ -2,12 +2,12 @@
 //! (Server-Sent Events, which browsers reconnect by themselves) and, when playing a file, the
 //! recording's events. One thread per connection, std only: a handful of viewers is the use.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::RecvTimeoutError;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
@@ -16,10 +16,16 @@ use super::Pages;
 const INDEX: &str = include_str!("web/index.html");
 const APP_JS: &str = include_str!("web/app.js");
 
-/// Connections served at once; more get 503.
+/// Connections served at once (past their request head); more get 503.
 const MAX_CONNECTIONS: usize = 64;
-/// A request head larger than this is refused.
+/// Connections still sending their request head, at most; more are closed at once. Far
+/// more than MAX_CONNECTIONS, so that clients that never finish their head (slowloris) do
+/// not take the places of those that do.
+const MAX_PENDING: usize = 512;
+/// A request head larger than this gets 431.
 const MAX_HEAD: usize = 16 * 1024;
+/// The whole request head must arrive within this, however slowly it trickles in.
+const HEAD_DEADLINE: Duration = Duration::from_secs(5);
 /// How often an idle event stream sends a comment (finds closed pages).
 const KEEPALIVE: Duration = Duration::from_secs(2);
 /// Events written in one go at most.
@@ -49,46 +55,137 @@ pub fn serve(addr: &str, mode: Mode, pages: Arc<Pages>) -> anyhow::Result<Socket
     })?;
     let bound = listener.local_addr()?;
     let open = Arc::new(AtomicUsize::new(0));
+    let pending = Arc::new(AtomicUsize::new(0));
     std::thread::Builder::new()
         .name("live-http".to_owned())
         .spawn(move || {
             for stream in listener.incoming().flatten() {
-                let (mode, pages, open) = (mode.clone(), pages.clone(), open.clone());
-                let _ = std::thread::Builder::new()
+                if pending.fetch_add(1, Ordering::SeqCst) >= MAX_PENDING {
+                    pending.fetch_sub(1, Ordering::SeqCst);
+                    continue;
+                }
+                let (mode, pages, open, done) =
+                    (mode.clone(), pages.clone(), open.clone(), pending.clone());
+                let spawned = std::thread::Builder::new()
                     .name("live-conn".to_owned())
                     .spawn(move || {
-                        let n = open.fetch_add(1, Ordering::SeqCst);
-                        let _ = if n >= MAX_CONNECTIONS {
-                            respond(stream, "503 Service Unavailable", "text/plain", b"busy")
-                        } else {
-                            handle(stream, &mode, &pages)
+                        let head = read_head(&stream);
+                        done.fetch_sub(1, Ordering::SeqCst);
+                        let _ = match head {
+                            Ok(Head::Get(path)) => {
+                                let n = open.fetch_add(1, Ordering::SeqCst);
+                                let r = if n >= MAX_CONNECTIONS {
+                                    respond(
+                                        stream,
+                                        "503 Service Unavailable",
+                                        "text/plain",
+                                        b"busy",
+                                    )
+                                } else {
+                                    handle(stream, &path, &mode, &pages)
+                                };
+                                open.fetch_sub(1, Ordering::SeqCst);
+                                r
+                            }
+                            Ok(Head::NotGet) => {
+                                respond(stream, "405 Method Not Allowed", "text/plain", b"GET only")
+                            }
+                            Ok(Head::TooLarge) => refuse(
+                                stream,
+                                "431 Request Header Fields Too Large",
+                                b"request head over 16 KB",
+                            ),
+                            Ok(Head::Late) => {
+                                refuse(stream, "408 Request Timeout", b"request head too slow")
+                            }
+                            Ok(Head::Closed) | Err(_) => Ok(()),
                         };
-                        open.fetch_sub(1, Ordering::SeqCst);
                     });
+                if spawned.is_err() {
+                    pending.fetch_sub(1, Ordering::SeqCst);
+                }
             }
         })?;
     Ok(bound)
 }
 
-/// The path of a `GET` request, None for anything else.
-fn read_request(stream: &TcpStream) -> std::io::Result<Option<String>> {
-    stream.set_read_timeout(Some(Duration::from_secs(10)))?;
-    let mut reader = BufReader::new(stream.take(MAX_HEAD as u64));
-    let mut first = String::new();
-    let mut total = reader.read_line(&mut first)?;
+/// What a connection's request head was.
+enum Head {
+    /// A `GET` of this path (query cut off).
+    Get(String),
+    /// Another method.
+    NotGet,
+    /// Over [`MAX_HEAD`] bytes.
+    TooLarge,
+    /// Not complete within [`HEAD_DEADLINE`].
+    Late,
+    /// The client went away first.
+    Closed,
+}
+
+/// Read a request head, at most [`MAX_HEAD`] bytes within [`HEAD_DEADLINE`] in all.
+fn read_head(stream: &TcpStream) -> std::io::Result<Head> {
+    let deadline = Instant::now() + HEAD_DEADLINE;
+    let mut head = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 2048];
     loop {
-        let mut line = String::new();
-        let n = reader.read_line(&mut line)?;
-        total += n;
-        if n == 0 || line == "\r\n" || line == "\n" || total > MAX_HEAD {
-            break;
+        let end = head
+            .windows(4)
+            .position(|w| w == b"\r\n\r\n")
+            .or_else(|| head.windows(2).position(|w| w == b"\n\n"));
+        if let Some(end) = end {
+            let first = String::from_utf8_lossy(&head[..end]);
+            let first = first.lines().next().unwrap_or("");
+            let mut parts = first.split_whitespace();
+            return Ok(match (parts.next(), parts.next()) {
+                (Some("GET"), Some(path)) => {
+                    Head::Get(path.split('?').next().unwrap_or("/").to_owned())
+                }
+                _ => Head::NotGet,
+            });
+        }
+        if head.len() > MAX_HEAD {
+            return Ok(Head::TooLarge);
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Ok(Head::Late);
+        }
+        stream.set_read_timeout(Some(left))?;
+        match (&*stream).read(&mut chunk) {
+            Ok(0) => return Ok(Head::Closed),
+            Ok(n) => head.extend_from_slice(&chunk[..n]),
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                return Ok(Head::Late);
+            }
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
         }
     }
-    let mut parts = first.split_whitespace();
-    Ok(match (parts.next(), parts.next()) {
-        (Some("GET"), Some(path)) => Some(path.split('?').next().unwrap_or("/").to_owned()),
-        _ => None,
-    })
+}
+
+/// Answer a request whose head was not read whole, then take (and drop) what the client
+/// still sends for a moment, so that closing does not reset the connection before the
+/// client has read the answer.
+fn refuse(s: TcpStream, status: &str, body: &[u8]) -> std::io::Result<()> {
+    let reader = s.try_clone()?;
+    respond(s, status, "text/plain", body)?;
+    reader.shutdown(std::net::Shutdown::Write)?;
+    let until = Instant::now() + Duration::from_secs(1);
+    let mut sink = [0u8; 4096];
+    let mut taken = 0;
+    while taken < 1 << 20 {
+        let left = until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        reader.set_read_timeout(Some(left))?;
+        match (&reader).read(&mut sink) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => taken += n,
+        }
+    }
+    Ok(())
 }
 
 fn respond(mut s: TcpStream, status: &str, kind: &str, body: &[u8]) -> std::io::Result<()> {
@@ -101,11 +198,8 @@ fn respond(mut s: TcpStream, status: &str, kind: &str, body: &[u8]) -> std::io::
     s.flush()
 }
 
-fn handle(stream: TcpStream, mode: &Mode, pages: &Pages) -> std::io::Result<()> {
-    let Some(path) = read_request(&stream)? else {
-        return respond(stream, "405 Method Not Allowed", "text/plain", b"GET only");
-    };
-    match (path.as_str(), mode) {
+fn handle(stream: TcpStream, path: &str, mode: &Mode, pages: &Pages) -> std::io::Result<()> {
+    match (path, mode) {
         ("/" | "/index.html", _) => respond(
             stream,
             "200 OK",
@@ -155,4 +249,86 @@ fn push(buf: &mut Vec<u8>, event: &str) {
     buf.extend_from_slice(b"data: ");
     buf.extend_from_slice(event.as_bytes());
     buf.extend_from_slice(b"\n\n");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn server() -> SocketAddr {
+        serve("127.0.0.1:0", Mode::Live, Arc::new(Pages::default())).unwrap()
+    }
+
+    fn answer(mut s: TcpStream) -> String {
+        s.set_read_timeout(Some(Duration::from_secs(8))).unwrap();
+        let mut out = Vec::new();
+        let _ = s.read_to_end(&mut out);
+        String::from_utf8_lossy(&out).into_owned()
+    }
+
+    fn get(addr: SocketAddr) -> String {
+        let mut s = TcpStream::connect(addr).unwrap();
+        s.write_all(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+        answer(s)
+    }
+
+    #[test]
+    fn two_hundred_half_open_connections_do_not_lock_the_page_out() {
+        let addr = server();
+        let slow: Vec<TcpStream> = (0..200)
+            .map(|_| {
+                let mut s = TcpStream::connect(addr).unwrap();
+                s.write_all(b"GET / HTTP/1.1\r\nX-Slow: ").unwrap();
+                s
+            })
+            .collect();
+        std::thread::sleep(Duration::from_millis(200));
+        let t = Instant::now();
+        for _ in 0..3 {
+            let page = get(addr);
+            assert!(page.starts_with("HTTP/1.1 200"), "{page:.80}");
+        }
+        assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+        drop(slow);
+    }
+
+    #[test]
+    fn a_head_that_trickles_in_is_dropped_at_the_deadline() {
+        let addr = server();
+        let s = TcpStream::connect(addr).unwrap();
+        let mut w = s.try_clone().unwrap();
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stopped = stop.clone();
+        let t = Instant::now();
+        let writer = std::thread::spawn(move || {
+            for b in b"GET / HTTP/1.1\r\nX: abcdefgh" {
+                if stopped.load(Ordering::SeqCst) || w.write_all(&[*b]).is_err() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(500));
+            }
+        });
+        let a = answer(s);
+        let took = t.elapsed();
+        stop.store(true, Ordering::SeqCst);
+        assert!(a.starts_with("HTTP/1.1 408"), "{a:.80}");
+        assert!(
+            took >= HEAD_DEADLINE - Duration::from_millis(100),
+            "{took:?}"
+        );
+        assert!(took < HEAD_DEADLINE + Duration::from_secs(2), "{took:?}");
+        writer.join().unwrap();
+    }
+
+    #[test]
+    fn a_head_over_16_kb_gets_431_not_a_reset() {
+        let addr = server();
+        let mut s = TcpStream::connect(addr).unwrap();
+        let mut head = b"GET / HTTP/1.1\r\nX-Big: ".to_vec();
+        head.extend(std::iter::repeat_n(b'a', 20 * 1024));
+        head.extend_from_slice(b"\r\n\r\n");
+        s.write_all(&head).unwrap();
+        let a = answer(s);
+        assert!(a.starts_with("HTTP/1.1 431"), "{a:.80}");
+    }
 }
