@@ -593,3 +593,22 @@ fn moves_are_limited_by_the_speed_limit() {
         );
     }
 }
+
+#[test]
+fn a_rest_pose_of_other_than_four_angles_is_refused() {
+    let text = Calibration::course(Protocol::V2).to_toml().unwrap();
+    assert!(text.contains("baud = 1000000\n"), "{text}");
+    let with = |rest: &str| {
+        text.replacen(
+            "baud = 1000000\n",
+            &format!("baud = 1000000\nrest = {rest}\n"),
+            1,
+        )
+    };
+    let ok = Calibration::from_toml(&with("[0.0, 1.5, -2.0, -1.1]")).unwrap();
+    assert_eq!(ok.rest, Some([0.0, 1.5, -2.0, -1.1]));
+    for bad in ["[0.0, 1.5, -2.0, -1.1, 0.5]", "[0.0, 1.5, -2.0]"] {
+        let e = Calibration::from_toml(&with(bad)).unwrap_err().to_string();
+        assert!(e.contains("rest") && e.contains("exactly 4"), "{bad}: {e}");
+    }
+}

@@ -206,3 +206,17 @@ fn capture_from_files_reads_them_in_order() {
     let p = look_at(Point3::new(0.0, 0.0, 1.0), Point3::origin(), Vector3::x()).unwrap();
     assert!((p.rotation.matrix().determinant() - 1.0).abs() < 1e-12);
 }
+
+#[test]
+fn intrinsics_with_six_distortion_coefficients_are_refused() {
+    let p = std::env::temp_dir().join(format!("arm-vision-intr6-{}.toml", std::process::id()));
+    let mut v = toml::Value::try_from(Intrinsics::c270()).unwrap();
+    v["distortion"]
+        .as_array_mut()
+        .unwrap()
+        .push(toml::Value::Float(0.1));
+    std::fs::write(&p, toml::to_string(&v).unwrap()).unwrap();
+    let e = Intrinsics::load(&p).unwrap_err().to_string();
+    assert!(e.contains("6 values") && e.contains("exactly 5"), "{e}");
+    std::fs::remove_file(&p).ok();
+}

@@ -174,3 +174,26 @@ fn the_table_takes_each_prototype_to_its_class() {
     assert_eq!(lut.class_of(220, 220, 220), 0);
     assert_eq!(lut.class_of(255, 255, 255), 0);
 }
+
+#[test]
+fn a_colour_with_other_than_three_channels_is_refused_in_toml() {
+    let dir = std::env::temp_dir().join(format!("arm-vision-model4-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("m.toml");
+    for field in ["classes", "background_bgr"] {
+        let mut v = toml::Value::try_from(ColourModel::lab()).unwrap();
+        let colour = if field == "classes" {
+            &mut v["classes"][0]["prototypes_bgr"][0]
+        } else {
+            &mut v["background_bgr"][0]
+        };
+        colour.as_array_mut().unwrap().push(toml::Value::Integer(7));
+        std::fs::write(&p, toml::to_string(&v).unwrap()).unwrap();
+        let e = ColourModel::load(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("4 values") && e.contains("exactly 3"),
+            "{field}: {e}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
