@@ -153,9 +153,12 @@ fn recover_rewrites_a_killed_recording_and_refuses_other_files() {
             bad.to_str().unwrap(),
             "--out",
             fixed.to_str().unwrap(),
+            "--force",
         ],
         "is not an MCAP recording",
     );
+    // The failure keeps the recovery already there.
+    assert_eq!(std::fs::read(&fixed).unwrap(), fixed_bytes);
     std::fs::remove_dir_all(&d).ok();
 }
 
