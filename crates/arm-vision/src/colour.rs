@@ -36,6 +36,10 @@ pub use crate::scene::CandyColour;
 /// The level (0..255) that white paper reads after normalisation, in every channel.
 pub const PAPER_LEVEL: f64 = 220.0;
 
+/// The most prototype colours of a model, background and classes together (building the
+/// lookup table takes a time proportional to their number).
+pub const MAX_PROTOTYPES: usize = 1024;
+
 /// One colour class: its name and prototype colours.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -137,6 +141,19 @@ impl ColourModel {
                 "colour model classes",
                 format!("{}", self.classes.len()),
                 "give 1..=254 classes",
+            );
+        }
+        let prototypes = self.background_bgr.len()
+            + self
+                .classes
+                .iter()
+                .map(|c| c.prototypes_bgr.len())
+                .sum::<usize>();
+        if prototypes > MAX_PROTOTYPES {
+            return bad(
+                "colour model prototypes",
+                format!("{prototypes}"),
+                "at most 1024 in all (background and classes); the table is built from each",
             );
         }
         if self.background_bgr.is_empty() {

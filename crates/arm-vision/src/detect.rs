@@ -39,6 +39,10 @@ pub struct HsvRange {
     pub upper: [u8; 3],
 }
 
+/// The widest brightness blur before the shadow cut, px ([`DetectorParams::shadow_blur_px`]):
+/// a candy is about 30 px across in the course's photos; OpenCV's time grows with it.
+pub const MAX_SHADOW_BLUR_PX: f64 = 25.0;
+
 /// Everything the detector can be tuned with. Serialisable, so users keep their own
 /// lighting's thresholds in a file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -240,6 +244,13 @@ impl DetectorParams {
                 return bad(what, format!("{v}"), "must be >= 0");
             }
         }
+        if self.shadow_blur_px > MAX_SHADOW_BLUR_PX {
+            return bad(
+                "shadow_blur_px",
+                format!("{}", self.shadow_blur_px),
+                "0..=25 px (a blur wider than a candy erases the shadow lines it looks for; 0 = none)",
+            );
+        }
         if self.min_area_px > self.max_area_px {
             return bad(
                 "min_area_px",
@@ -396,8 +407,10 @@ fn check_input(m: &Mat, format: PixelFormat) -> Result<()> {
 }
 
 pub(crate) fn kernel(side: u32) -> Result<Mat> {
+    // A side of 0 means no morphology: a 1 px kernel leaves the mask as it is (OpenCV
+    // asserts on an empty one).
     #[allow(clippy::cast_possible_wrap, reason = "validated <= 101")]
-    let s = side as i32;
+    let s = side.max(1) as i32;
     Ok(imgproc::get_structuring_element(
         imgproc::MORPH_ELLIPSE,
         Size::new(s, s),

@@ -283,6 +283,26 @@ fn bad_images_and_params_are_clear_errors() {
         let e = detect(&ok, &p).unwrap_err().to_string();
         assert!(e.contains("min_part_colour") || e.contains("split_"), "{e}");
     }
+    // Settings OpenCV would take seconds or gigabytes on are refused by name, with the bound.
+    let p = DetectorParams {
+        shadow_blur_px: 300.0,
+        ..DetectorParams::all_colours()
+    };
+    let e = detect(&ok, &p).unwrap_err().to_string();
+    assert!(e.contains("shadow_blur_px") && e.contains("25 px"), "{e}");
+    let mut p = DetectorParams::all_colours();
+    p.model.background_bgr = vec![[200, 200, 200]; 2000];
+    let e = detect(&ok, &p).unwrap_err().to_string();
+    assert!(e.contains("prototypes") && e.contains("1024"), "{e}");
+    // 0 = no opening or closing, as documented, on either detector.
+    for base in [DetectorParams::default(), DetectorParams::all_colours()] {
+        let p = DetectorParams {
+            open_px: 0,
+            close_px: 0,
+            ..base
+        };
+        detect(&ok, &p).expect("open_px = close_px = 0 run");
+    }
     // 16-bit and 4-channel matrices are refused with advice.
     for typ in [opencv::core::CV_16UC3, opencv::core::CV_8UC4] {
         let m = opencv::core::Mat::new_rows_cols_with_default(
