@@ -36,6 +36,10 @@ pub use crate::scene::CandyColour;
 /// The level (0..255) that white paper reads after normalisation, in every channel.
 pub const PAPER_LEVEL: f64 = 220.0;
 
+/// The most prototype colours of a model, background and classes together (building the
+/// lookup table takes a time proportional to their number).
+pub const MAX_PROTOTYPES: usize = 1024;
+
 /// One colour class: its name and prototype colours.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -43,6 +47,7 @@ pub struct ColourClass {
     /// The candy colour.
     pub colour: CandyColour,
     /// Prototype colours, normalised (B, G, R) 0..255 (paper = [`PAPER_LEVEL`]).
+    #[serde(deserialize_with = "crate::error::exact_each")]
     pub prototypes_bgr: Vec<[u8; 3]>,
     /// Pixels of a region darker (max channel) than this fraction of the region's median
     /// are the shadow lines between touching candies and are cut before splitting
@@ -60,6 +65,7 @@ fn default_shadow_cut() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct ColourModel {
     /// Prototype colours of the background (paper, shadows, rims), normalised (B, G, R).
+    #[serde(deserialize_with = "crate::error::exact_each")]
     pub background_bgr: Vec<[u8; 3]>,
     /// The candy classes (at most 254).
     pub classes: Vec<ColourClass>,
@@ -135,6 +141,19 @@ impl ColourModel {
                 "colour model classes",
                 format!("{}", self.classes.len()),
                 "give 1..=254 classes",
+            );
+        }
+        let prototypes = self.background_bgr.len()
+            + self
+                .classes
+                .iter()
+                .map(|c| c.prototypes_bgr.len())
+                .sum::<usize>();
+        if prototypes > MAX_PROTOTYPES {
+            return bad(
+                "colour model prototypes",
+                format!("{prototypes}"),
+                "at most 1024 in all (background and classes); the table is built from each",
             );
         }
         if self.background_bgr.is_empty() {
