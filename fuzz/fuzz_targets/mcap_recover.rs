@@ -6,7 +6,9 @@ use arm::record::recover::recover_stream;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let Ok((rec, out)) = recover_stream(data, std::io::Cursor::new(Vec::new())) else {
+    let Ok((rec, out)) =
+        recover_stream(std::io::Cursor::new(data), std::io::Cursor::new(Vec::new()))
+    else {
         return;
     };
     let bytes = out.into_inner();
