@@ -11,5 +11,6 @@ pub mod profile;
 pub mod record;
 #[cfg(feature = "vision")]
 pub mod report;
+pub mod session;
 pub mod tasks;
 pub mod urdf;

@@ -66,7 +66,54 @@ pub struct Driver<'a> {
     wall0: Instant,
 }
 
+/// Where a driver left off (the task's clock, the last goal), for the next driver on the
+/// same arm to carry on from ([`Driver::resume`]).
+#[derive(Debug, Clone, Copy)]
+pub struct DriveState {
+    /// Stamp of the task's time 0, ns since the epoch.
+    pub start_ns: u64,
+    /// Trajectory time so far, s.
+    pub t: f64,
+    /// The last goal sent.
+    pub q: Joints,
+    last_health_t: Option<f64>,
+    realtime: bool,
+    wall0: Instant,
+}
+
 impl<'a> Driver<'a> {
+    /// A driver carrying on where `state` left off.
+    pub fn resume(
+        target: &'a mut dyn ArmTarget,
+        recorder: Option<&'a mut Recorder>,
+        state: DriveState,
+    ) -> Self {
+        Driver {
+            target,
+            recorder,
+            start_ns: state.start_ns,
+            t: state.t,
+            q: state.q,
+            on_alarm: AlarmAction::default(),
+            last_health_t: state.last_health_t,
+            realtime: state.realtime,
+            wall0: state.wall0,
+        }
+    }
+
+    /// Where this driver is, for [`Driver::resume`].
+    #[must_use]
+    pub fn state(&self) -> DriveState {
+        DriveState {
+            start_ns: self.start_ns,
+            t: self.t,
+            q: self.q,
+            last_health_t: self.last_health_t,
+            realtime: self.realtime,
+            wall0: self.wall0,
+        }
+    }
+
     /// A driver starting where the arm is; `realtime` paces the cycles on the wall clock.
     ///
     /// # Errors

@@ -1,7 +1,7 @@
 //! Point-to-point moves: IK to the target, a rest-to-rest quintic in joint space, every
 //! sample checked (joint limits, tip above the table) before anything moves.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use arm_core::ik::{TipTarget, ik_closest};
 use arm_core::trajectory::{JointState, Quintic};
 use arm_core::{ArmModel, Joints, forward};
@@ -9,10 +9,10 @@ use arm_core::{ArmModel, Joints, forward};
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::record::{JointSample, RunInfo, now_ns};
-use crate::tasks::drive::{Driver, check_arrival};
-use crate::tasks::spec::{AlarmAction, CONTROL_RATE_HZ, MoveGoal, MoveTask, Outputs, TargetSpec};
-use crate::tasks::target::open_target;
+use crate::record::JointSample;
+use crate::session::{Session, Task, run_task};
+use crate::tasks::drive::check_arrival;
+use crate::tasks::spec::{CONTROL_RATE_HZ, MoveGoal, MoveTask, Outputs, TargetSpec};
 
 /// Control rate of moves, Hz.
 pub const MOVE_RATE_HZ: f64 = CONTROL_RATE_HZ;
@@ -81,22 +81,14 @@ pub fn plan_joint_move(
         model.check_limits(&s.q).with_context(|| {
             format!("the path leaves the joint limits at t = {t:.2} s; nothing moved")
         })?;
-        let kin = forward(model, &s.q);
-        let low = kin
-            .frames
-            .iter()
-            .skip(2)
-            .map(|f| f.translation.vector.z)
-            .chain(std::iter::once(kin.stylus(model).translation.vector.z))
-            .fold(f64::INFINITY, f64::min);
-        if low < table_z + TABLE_CLEARANCE_M - 1e-9 {
-            bail!(
-                "the path goes {:.1} mm below the table at t = {t:.2} s; nothing moved (pick another target or go through a higher point)",
-                (table_z - low) * 1000.0
-            );
-        }
         samples.push((t, s));
     }
+    crate::session::check_above_table(
+        model,
+        samples.iter().map(|(t, s)| (*t, s.q)),
+        table_z + TABLE_CLEARANCE_M,
+        "the path",
+    )?;
     Ok(Move { samples })
 }
 
@@ -153,9 +145,6 @@ pub fn correct_sag(
     Ok((goal, m))
 }
 
-/// Time each sag-correcting goal at the end of a move is held, s.
-const SETTLE_S: f64 = 0.3;
-
 /// What a move did.
 #[derive(Debug, Clone, Serialize)]
 pub struct MoveReport {
@@ -184,70 +173,63 @@ pub fn run_move(
     spec: &TargetSpec,
     out: &Outputs,
 ) -> Result<MoveReport> {
-    let task = task.validate()?;
-    let mut target = open_target(model, spec)?;
-    if let Some(q0) = task.from {
-        target.place(&Joints::from(q0))?;
+    run_task(model, task, spec, out)
+}
+
+impl Task for MoveTask {
+    const NAME: &'static str = "move";
+    type Plan = MoveTask;
+    type Output = MoveReport;
+
+    fn validate(&self, _model: &ArmModel) -> Result<MoveTask> {
+        MoveTask::validate(*self)
     }
-    let from = target.read()?.position;
-    let max_speed: [f64; 4] = core::array::from_fn(|j| target.calibration().joints[j].max_speed);
-    // Planned and checked in full before anything moves.
-    let mv = match task.goal {
-        MoveGoal::Tip { xyz_mm, pitch_rad } => {
-            let p = Vector3::from(xyz_mm) / 1000.0;
-            let tip = TipTarget::new(p.x, p.y, p.z, pitch_rad);
-            plan_tip_move(model, &from, &tip, 0.0, &max_speed)?
+
+    fn run(&self, task: MoveTask, s: &mut Session) -> Result<MoveReport> {
+        if let Some(q0) = task.from {
+            s.place(&Joints::from(q0))?;
         }
-        MoveGoal::Home => {
-            let to = home();
-            plan_joint_move(
-                model,
-                &from,
-                &to,
-                move_duration(&from, &to, &max_speed),
-                0.0,
-            )?
-        }
-    };
-    let t0 = now_ns();
-    let info = RunInfo {
-        task: "move".to_owned(),
-        command_line: out.command_line.clone(),
-        calibration: target.calibration_text(),
-        target: target.name(),
-        settings: toml::to_string(&task).unwrap_or_default(),
-    };
-    let mut rec =
-        crate::live::recorder(out.record.as_deref(), out.live.as_deref(), model, &info, t0)?;
-    let want = mv.end().unwrap_or(from);
-    let result = Driver::new(target.as_mut(), rec.as_mut(), t0, !out.fast).and_then(|mut d| {
-        d.run(&mv)?;
-        // Hold the end and take out the servos' sag, recording every cycle.
-        d.settle(model, &want, 2, SETTLE_S).map(|(_, m)| m)
-    });
-    if let Some(r) = rec {
-        r.finish()?;
+        let from = s.read()?.position;
+        let max_speed = s.max_speeds();
+        let model = *s.model();
+        // Planned and checked in full before anything moves.
+        let mv = match task.goal {
+            MoveGoal::Tip { xyz_mm, pitch_rad } => {
+                let p = Vector3::from(xyz_mm) / 1000.0;
+                let tip = TipTarget::new(p.x, p.y, p.z, pitch_rad);
+                plan_tip_move(&model, &from, &tip, s.table_z, &max_speed)?
+            }
+            MoveGoal::Home => {
+                let to = home();
+                plan_joint_move(
+                    &model,
+                    &from,
+                    &to,
+                    move_duration(&from, &to, &max_speed),
+                    s.table_z,
+                )?
+            }
+        };
+        let want = mv.end().unwrap_or(from);
+        let last = s.run_move(&mv)?;
+        check_arrival(&model, &want, &last.position, task.tolerance_rad)?;
+        let tip = forward(&model, &last.position)
+            .stylus(&model)
+            .translation
+            .vector
+            * 1000.0;
+        Ok(MoveReport {
+            target: s.target_name(),
+            duration_s: mv.samples.last().map_or(0.0, |(t, _)| *t),
+            q: [
+                last.position[0],
+                last.position[1],
+                last.position[2],
+                last.position[3],
+            ],
+            tip_mm: [tip.x, tip.y, tip.z],
+        })
     }
-    let ended = crate::tasks::target::end_run(model, target.as_mut(), spec, AlarmAction::default());
-    let last = result?;
-    ended?;
-    check_arrival(model, &want, &last.position, task.tolerance_rad)?;
-    let tip = forward(model, &last.position)
-        .stylus(model)
-        .translation
-        .vector
-        * 1000.0;
-    Ok(MoveReport {
-        target: target.name(),
-        duration_s: mv.samples.last().map_or(0.0, |(t, _)| *t),
-        q: [
-            last.position[0],
-            last.position[1],
-            last.position[2],
-            last.position[3],
-        ],
-        tip_mm: [tip.x, tip.y, tip.z],
-    })
 }
 
 #[cfg(test)]

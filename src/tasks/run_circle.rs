@@ -12,11 +12,11 @@ use anyhow::{Context, Result, bail};
 use arm_core::{ArmModel, forward};
 use serde::Serialize;
 
-use crate::record::{JointSample, Recorder, RunInfo, now_ns};
-use crate::tasks::drive::{Driver, Followed};
+use crate::record::JointSample;
+use crate::session::{Session, Task, run_task};
+use crate::tasks::drive::Followed;
 use crate::tasks::plan::{ReportPlan, plan_circle};
-use crate::tasks::spec::{Outputs, TargetSpec, ValidCircle};
-use crate::tasks::target::{ArmTarget, open_target};
+use crate::tasks::spec::{CircleTask, Outputs, TargetSpec, ValidCircle};
 
 /// Largest tracking correction of a joint, rad.
 const MAX_CORRECTION_RAD: f64 = 0.2;
@@ -97,98 +97,70 @@ pub fn run_plan(model: &ArmModel, task: &ValidCircle) -> Result<Box<ReportPlan>>
 /// Run the task's circle on the arm `spec` names; record when `out` says.
 ///
 /// # Errors
-/// A plan outside the limits, an arm that cannot be opened, a failed cycle (the message
-/// says what the arm was left in), a recording that cannot be written, or Ctrl-C.
+/// A plan outside the limits or through the table, an arm that cannot be opened, a failed
+/// cycle (the message says what the arm was left in), a recording that cannot be written.
 pub fn execute(
     model: &ArmModel,
     task: &ValidCircle,
     spec: &TargetSpec,
     out: &Outputs,
 ) -> Result<RunSummary> {
-    let plan = run_plan(model, task)?;
-    let mut target = open_target(model, spec)?;
-    let info = RunInfo {
-        task: "circle".to_owned(),
-        command_line: out.command_line.clone(),
-        calibration: target.calibration_text(),
-        target: target.name(),
-        settings: task.to_toml(),
-    };
-    let start_ns = now_ns();
-    let mut recorder = crate::live::recorder(
-        out.record.as_deref(),
-        out.live.as_deref(),
-        model,
-        &info,
-        start_ns,
-    )?;
-    let wall0 = Instant::now();
-    let followed = follow_circle(
-        model,
-        task,
-        &plan,
-        target.as_mut(),
-        recorder.as_mut(),
-        start_ns,
-        !out.fast,
-    );
-    let wall = wall0.elapsed().as_secs_f64();
-    let recording = match recorder {
-        Some(rec) => {
-            let path = rec.path().display().to_string();
-            rec.finish()?;
-            Some(path)
-        }
-        None => None,
-    };
-    let ended =
-        crate::tasks::target::end_run(model, target.as_mut(), spec, task.task().tracking.on_alarm);
-    let (followed, interrupted) = followed?;
-    ended?;
-    let mut summary = summarise(model, &plan, &followed, task, wall);
-    summary.target = target.name();
-    summary.interrupted = interrupted;
-    summary.recording = recording;
-    Ok(summary)
+    run_task(model, task.task(), spec, out)
+}
+
+impl Task for CircleTask {
+    const NAME: &'static str = "circle";
+    type Plan = (ValidCircle, Box<ReportPlan>);
+    type Output = RunSummary;
+
+    fn validate(&self, model: &ArmModel) -> Result<Self::Plan> {
+        let task = self.clone().validate()?;
+        let plan = run_plan(model, &task)?;
+        Ok((task, plan))
+    }
+
+    fn run(&self, (task, plan): Self::Plan, s: &mut Session) -> Result<RunSummary> {
+        s.check_table(
+            plan.samples().iter().map(|x| (x.t, x.state.q)),
+            "the circle",
+        )?;
+        s.on_alarm = task.task().tracking.on_alarm;
+        let wall0 = Instant::now();
+        let followed = follow_circle(s, &task, &plan)?;
+        let wall = wall0.elapsed().as_secs_f64();
+        let mut summary = summarise(s.model(), &plan, &followed, &task, wall);
+        summary.target = s.target_name();
+        summary.interrupted = followed.interrupted();
+        summary.recording = s.recording_path();
+        Ok(summary)
+    }
 }
 
 /// Bring the arm to the first point, settle it there (sag taken out), then follow the
-/// plan with the task's lead and correction. Returns what was followed and whether Ctrl-C
-/// stopped it.
-fn follow_circle(
-    model: &ArmModel,
-    task: &ValidCircle,
-    plan: &ReportPlan,
-    target: &mut dyn ArmTarget,
-    recorder: Option<&mut Recorder>,
-    start_ns: u64,
-    realtime: bool,
-) -> Result<(Followed, bool)> {
+/// plan with the task's lead and correction, recorded from the circle's first cycle.
+fn follow_circle(s: &mut Session, task: &ValidCircle, plan: &ReportPlan) -> Result<Followed> {
     let samples = plan.samples();
     let first = samples
         .first()
         .context("the plan has no samples; check the knots and the circle")?
         .state
         .q;
-    target
-        .go_to(&first, 2.0)
+    s.go_to(&first, 2.0)
         .context("cannot bring the arm to the circle's first point")?;
     let tracking = task.task().tracking;
-    let mut driver = Driver::new(target, None, start_ns, realtime)?;
-    driver.on_alarm = tracking.on_alarm;
+    let model = *s.model();
     // Start from rest on the first point with its sag taken out (the goal corrected by what
     // the encoders show, twice), and carry that correction into the run.
     let correction = if tracking.gain_per_s > 0.0 {
-        let (goal, _) = driver
-            .settle(model, &first, 2, SETTLE_S)
+        let (goal, _) = s
+            .drive(false, |d| d.settle(&model, &first, 2, SETTLE_S))
             .context("cannot settle the arm on the circle's first point")?;
         goal - first
     } else {
         arm_core::Joints::zeros()
     };
     // The recording starts with the circle.
-    driver.recorder = recorder;
-    driver.t = 0.0;
+    s.restart_clock();
     let commands: Vec<JointSample> = samples
         .iter()
         .map(|s| JointSample {
@@ -197,15 +169,15 @@ fn follow_circle(
             effort: s.tau_total(),
         })
         .collect();
-    let mut opts = driver.options(commands.len());
-    opts.lead_s = tracking.lead_ms / 1000.0;
-    opts.tracking_gain = tracking.gain_per_s;
-    opts.max_correction = MAX_CORRECTION_RAD;
-    opts.initial_correction = correction;
-    opts.max_start_distance = MAX_CORRECTION_RAD + 0.1;
-    let f = driver.follow(&commands, &opts)?;
-    let interrupted = f.interrupted();
-    Ok((f, interrupted))
+    s.drive(true, |driver| {
+        let mut opts = driver.options(commands.len());
+        opts.lead_s = tracking.lead_ms / 1000.0;
+        opts.tracking_gain = tracking.gain_per_s;
+        opts.max_correction = MAX_CORRECTION_RAD;
+        opts.initial_correction = correction;
+        opts.max_start_distance = MAX_CORRECTION_RAD + 0.1;
+        driver.follow(&commands, &opts)
+    })
 }
 
 /// The run's figures from what the follower measured.

@@ -336,3 +336,39 @@ fn a_move_on_a_slow_calibration_arrives_or_says_which_joint_lags() {
     let e = fails(&["home", "--fast", "--tolerance-rad", "0"]);
     assert!(e.contains("tolerance_rad (--tolerance-rad)"), "{e}");
 }
+
+#[test]
+fn a_circle_through_the_table_is_refused_before_anything_moves() {
+    let d = tmp("table");
+    let rec = d.join("low.mcap");
+    // Centre 1 mm above the table, radius 32 mm: the lowest point of the circle is 31 mm
+    // under it.
+    let e = fails(&[
+        "circle",
+        "--centre-mm",
+        "150",
+        "0",
+        "1",
+        "--fast",
+        "--record",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("the circle goes")
+            && e.contains("below the table")
+            && e.contains("nothing moved"),
+        "{e}"
+    );
+    assert!(e.contains("the stylus tip"), "{e}");
+    let below: f64 = e
+        .split("goes ")
+        .nth(1)
+        .and_then(|t| t.split(" mm").next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no depth in {e}"));
+    assert!((below - 31.0).abs() < 1.0, "{below} mm: {e}");
+    // Nothing was recorded: the refusal came before the first motion.
+    assert!(!rec.exists());
+    // The same circle high above the table runs.
+    ok(&["circle", "--centre-mm", "150", "0", "100", "--fast"]);
+}

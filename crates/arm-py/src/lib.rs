@@ -35,6 +35,7 @@ mod hw;
 mod kin;
 mod model;
 mod plan;
+mod session;
 mod tasks;
 #[cfg(feature = "vision")]
 mod vision;
@@ -54,5 +55,6 @@ fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
     #[cfg(feature = "vision")]
     vision::register(m)?;
     tasks::register(m)?;
+    session::register(m)?;
     Ok(())
 }

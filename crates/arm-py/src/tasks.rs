@@ -57,7 +57,7 @@ fn task_from<T: DeserializeOwned + Default>(task: Option<&Bound<'_, PyAny>>) -> 
 }
 
 /// A value as a Python object (through JSON): dicts, lists, numbers, strings.
-fn to_py<'py>(py: Python<'py>, value: &impl Serialize) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn to_py<'py>(py: Python<'py>, value: &impl Serialize) -> PyResult<Bound<'py, PyAny>> {
     let text = serde_json::to_string(value).map_err(|e| ArmError::new_err(e.to_string()))?;
     py.import("json")?.call_method1("loads", (text,))
 }

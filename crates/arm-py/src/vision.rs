@@ -383,7 +383,7 @@ pub fn project<'py>(
     new_array(py, &out_shape(r.n, r.batched, &[2]), flat)
 }
 
-fn image_to_numpy<'py>(py: Python<'py>, img: Image) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn image_to_numpy<'py>(py: Python<'py>, img: Image) -> PyResult<Bound<'py, PyAny>> {
     let ch = img.format.channels();
     let a = Array3::from_shape_vec((img.height, img.width, ch), img.data).map_err(shape_err)?;
     Ok(a.into_pyarray(py).into_any())

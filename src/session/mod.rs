@@ -1,0 +1,470 @@
+//! One session per run, written once: it opens the arm (simulated or on a port, with its
+//! calibration), the recording (`--record`) and the live views (`--live`), drives every
+//! motion through one [`Driver`] clock (Ctrl-C obeyed, alarms as [`Session::on_alarm`]
+//! says), checks every motion against the table before anything moves, and ends the run
+//! (rest pose and torque off, [`end_run`]).
+//!
+//! A task is a [`Task`]: its settings (serde, unknown fields refused), a name, `validate`
+//! and `run` on a session; [`run_task`] is the whole lifecycle. The kit methods
+//! ([`Session::move_to`], [`Session::move_tip`], [`Session::touch`], [`Session::look`],
+//! [`Session::camera_pose`]) are what a task is made of, from Rust and from Python.
+
+pub mod table;
+
+use anyhow::{Context, Result, bail};
+use arm_core::ik::{TipTarget, ik_closest};
+use arm_core::{ArmModel, Joints, Pose, forward};
+use nalgebra::Vector3;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::record::{JointSample, Recorder, RunInfo, now_ns};
+use crate::tasks::drive::{DriveState, Driver, check_arrival};
+use crate::tasks::motion::{Move, move_duration, plan_joint_move, plan_tip_move};
+use crate::tasks::spec::{AlarmAction, Outputs, TargetSpec};
+use crate::tasks::target::{ArmTarget, end_run, open_target};
+
+pub use table::check_above_table;
+
+/// Height of the table plane in the base frame, m.
+pub const TABLE_Z_M: f64 = 0.0;
+/// Time each sag-correcting goal at the end of a kit move is held, s.
+const SETTLE_S: f64 = 0.3;
+/// Distance of a touch's approach point above the table, back along the stylus, m.
+const APPROACH_M: f64 = 0.030;
+/// A kit move has arrived when every joint is this close to its target, rad.
+const ARRIVAL_TOLERANCE_RAD: f64 = 0.02;
+
+/// A task: its settings (serde, `deny_unknown_fields`), checked by `validate` before the
+/// arm is opened, then run on a [`Session`].
+pub trait Task: Serialize + DeserializeOwned + Default + Clone {
+    /// The task's name (the recording's `task`).
+    const NAME: &'static str;
+    /// What `validate` hands to `run` (the checked settings, a plan).
+    type Plan;
+    /// What the run returns (to the command line as text or JSON, to Python as objects).
+    type Output: Serialize;
+    /// Check every setting (the error names the field) and plan what can be planned
+    /// before the arm is opened.
+    ///
+    /// # Errors
+    /// The first invalid setting, a plan that cannot be made.
+    fn validate(&self, model: &ArmModel) -> Result<Self::Plan>;
+    /// Run on the session.
+    ///
+    /// # Errors
+    /// As the task says.
+    fn run(&self, plan: Self::Plan, session: &mut Session) -> Result<Self::Output>;
+}
+
+/// Validate `task`, open a session on the arm `spec` names with the outputs `out`, run the
+/// task, and end the run (whatever the task's result).
+///
+/// # Errors
+/// As [`Task::validate`], [`Session::open`], [`Task::run`] and [`Session::end`].
+pub fn run_task<T: Task>(
+    model: &ArmModel,
+    task: &T,
+    spec: &TargetSpec,
+    out: &Outputs,
+) -> Result<T::Output> {
+    let plan = task.validate(model)?;
+    let settings = toml::to_string(task).unwrap_or_else(|e| format!("# not serialisable: {e}"));
+    let mut session = Session::open(model, spec, out, T::NAME, settings)?;
+    let result = task.run(plan, &mut session);
+    session.end(result)
+}
+
+/// The arm, its recording and live views, and the task's clock, for one run.
+pub struct Session {
+    model: ArmModel,
+    spec: TargetSpec,
+    out: Outputs,
+    info: RunInfo,
+    target: Box<dyn ArmTarget>,
+    recorder: Option<Recorder>,
+    recording_opened: bool,
+    state: Option<DriveState>,
+    moved: bool,
+    /// What a servo alarm does, during the motions and at the end of the run.
+    pub on_alarm: AlarmAction,
+    /// Height of the table plane, m: no motion takes any part of the arm below it.
+    pub table_z: f64,
+    #[cfg(feature = "vision")]
+    scene: Vec<arm_vision::scene::Candy>,
+}
+
+impl Session {
+    /// Open the arm `spec` names (torque on, holding where it is). The recording and the
+    /// live views of `out` open with the first motion. `task` and `settings` (TOML) go
+    /// into the recording's metadata.
+    ///
+    /// # Errors
+    /// A bad calibration or protocol, a port that cannot be opened, a servo that does not
+    /// answer.
+    pub fn open(
+        model: &ArmModel,
+        spec: &TargetSpec,
+        out: &Outputs,
+        task: &str,
+        settings: String,
+    ) -> Result<Self> {
+        let target = open_target(model, spec)?;
+        let info = RunInfo {
+            task: task.to_owned(),
+            command_line: out.command_line.clone(),
+            calibration: target.calibration_text(),
+            target: target.name(),
+            settings,
+        };
+        Ok(Session {
+            model: *model,
+            spec: spec.clone(),
+            out: out.clone(),
+            info,
+            target,
+            recorder: None,
+            recording_opened: false,
+            state: None,
+            moved: false,
+            on_alarm: AlarmAction::default(),
+            table_z: TABLE_Z_M,
+            #[cfg(feature = "vision")]
+            scene: Vec::new(),
+        })
+    }
+
+    /// The arm model.
+    #[must_use]
+    pub fn model(&self) -> &ArmModel {
+        &self.model
+    }
+
+    /// `simulated` or the port.
+    #[must_use]
+    pub fn target_name(&self) -> String {
+        self.target.name()
+    }
+
+    /// The recording's file, when the session records.
+    #[must_use]
+    pub fn recording_path(&self) -> Option<String> {
+        self.out.record.as_ref().map(|p| p.display().to_string())
+    }
+
+    /// The task's time so far, s (the recording's clock).
+    #[must_use]
+    pub fn time(&self) -> f64 {
+        self.state.map_or(0.0, |s| s.t)
+    }
+
+    /// Start the task's clock again at 0 (the recording's stamps start from there).
+    pub fn restart_clock(&mut self) {
+        if let Some(s) = self.state.as_mut() {
+            s.t = 0.0;
+        }
+    }
+
+    /// The calibration's speed limits, rad/s.
+    #[must_use]
+    pub fn max_speeds(&self) -> [f64; 4] {
+        core::array::from_fn(|j| self.target.calibration().joints[j].max_speed)
+    }
+
+    fn start_recording(&mut self) -> Result<()> {
+        if self.recording_opened {
+            return Ok(());
+        }
+        self.recording_opened = true;
+        let start_ns = now_ns();
+        self.recorder = crate::live::recorder(
+            self.out.record.as_deref(),
+            self.out.live.as_deref(),
+            &self.model,
+            &self.info,
+            start_ns,
+        )?;
+        let d = Driver::new(self.target.as_mut(), None, start_ns, !self.out.fast)?;
+        self.state = Some(d.state());
+        Ok(())
+    }
+
+    /// Run `f` with the session's driver (its clock carried on from the last motion),
+    /// its cycles recorded when `record`. The first motion opens the recording.
+    ///
+    /// # Errors
+    /// As `f`; a recording or live view that cannot be opened.
+    pub fn drive<R>(
+        &mut self,
+        record: bool,
+        f: impl FnOnce(&mut Driver<'_>) -> Result<R>,
+    ) -> Result<R> {
+        self.start_recording()?;
+        self.moved = true;
+        let state = self.state.context("the session's clock is not started")?;
+        let rec = if record { self.recorder.as_mut() } else { None };
+        let mut d = Driver::resume(self.target.as_mut(), rec, state);
+        d.on_alarm = self.on_alarm;
+        let r = f(&mut d);
+        self.state = Some(d.state());
+        r
+    }
+
+    /// Bring the arm smoothly to `q` within `duration` s, outside the task's clock and the
+    /// recording (the way to a task's start).
+    ///
+    /// # Errors
+    /// The arm cannot be read or moved.
+    pub fn go_to(&mut self, q: &Joints, duration: f64) -> Result<()> {
+        self.start_recording()?;
+        self.moved = true;
+        self.target.go_to(q, duration)?;
+        if let Some(s) = self.state.as_mut() {
+            s.q = *q;
+        }
+        Ok(())
+    }
+
+    /// Put the simulated arm at `q` instantly (an error on a real arm).
+    ///
+    /// # Errors
+    /// A real arm; `q` outside the limits.
+    pub fn place(&mut self, q: &Joints) -> Result<()> {
+        self.target.place(q)?;
+        if let Some(s) = self.state.as_mut() {
+            s.q = *q;
+        }
+        Ok(())
+    }
+
+    /// Read the arm's present state.
+    ///
+    /// # Errors
+    /// The arm cannot be read.
+    pub fn read(&mut self) -> Result<JointSample> {
+        self.target.read()
+    }
+
+    /// Where the next motion starts: the last goal sent, or where the arm is.
+    ///
+    /// # Errors
+    /// The arm cannot be read.
+    pub fn goal(&mut self) -> Result<Joints> {
+        match self.state {
+            Some(s) => Ok(s.q),
+            None => Ok(self.target.read()?.position),
+        }
+    }
+
+    /// Refuse `samples` `(t, q)` (named `what`) that take the arm below the table.
+    ///
+    /// # Errors
+    /// The lowest point below the table, named.
+    pub fn check_table(
+        &self,
+        samples: impl IntoIterator<Item = (f64, Joints)>,
+        what: &str,
+    ) -> Result<()> {
+        check_above_table(&self.model, samples, self.table_z, what)
+    }
+
+    /// Run a planned move, recorded, then hold its end with the sag taken out; returns
+    /// the last measurement.
+    ///
+    /// # Errors
+    /// As [`Driver::run`] and [`Driver::settle`].
+    pub fn run_move(&mut self, mv: &Move) -> Result<JointSample> {
+        self.check_table(mv.samples.iter().map(|(t, s)| (*t, s.q)), "the move")?;
+        let model = self.model;
+        let Some(want) = mv.end() else {
+            bail!("an empty move");
+        };
+        self.drive(true, |d| {
+            d.run(mv)?;
+            d.settle(&model, &want, 2, SETTLE_S).map(|(_, m)| m)
+        })
+    }
+
+    /// Move to the configuration `q` (rad): a rest-to-rest quintic within the limits,
+    /// the calibration's speed limits and above the table, checked before anything moves,
+    /// the sag at the end taken out. Returns the measured configuration.
+    ///
+    /// # Errors
+    /// A target outside the limits or a path through the table (nothing moved), a failed
+    /// cycle, an arm that did not arrive.
+    pub fn move_to(&mut self, q: &Joints) -> Result<Joints> {
+        let from = self.goal()?;
+        let mv = plan_joint_move(
+            &self.model,
+            &from,
+            q,
+            move_duration(&from, q, &self.max_speeds()),
+            self.table_z,
+        )?;
+        self.arrive(&mv)
+    }
+
+    fn arrive(&mut self, mv: &Move) -> Result<Joints> {
+        let m = self.run_move(mv)?;
+        let want = mv.end().unwrap_or(m.position);
+        check_arrival(&self.model, &want, &m.position, ARRIVAL_TOLERANCE_RAD)?;
+        Ok(m.position)
+    }
+
+    /// Move the stylus tip to `point` (m, base frame) with the stylus at `pitch` (rad, 0
+    /// horizontal, -pi/2 down), on the IK branch closest to the present goal. Returns the
+    /// measured configuration.
+    ///
+    /// # Errors
+    /// A point out of reach or needing a configuration outside the limits, a path through
+    /// the table (the reason said; nothing moved), a failed cycle.
+    pub fn move_tip(&mut self, point: &Vector3<f64>, pitch: f64) -> Result<Joints> {
+        let from = self.goal()?;
+        let target = TipTarget {
+            position: *point,
+            pitch,
+        };
+        let mv = plan_tip_move(
+            &self.model,
+            &from,
+            &target,
+            self.table_z,
+            &self.max_speeds(),
+        )?;
+        self.arrive(&mv)
+    }
+
+    /// Touch the table at `(x, y)` (m) with the steepest stylus pitch that reaches it
+    /// (straight down to -45 deg): approach from above, down to the table, lift again.
+    ///
+    /// # Errors
+    /// A point out of reach at every pitch, a failed move.
+    pub fn touch(&mut self, xy: [f64; 2]) -> Result<Touched> {
+        let [x, y] = xy;
+        if !(x.is_finite() && y.is_finite()) {
+            bail!("touch: the table point must be finite, got ({x}, {y})");
+        }
+        let from = self.goal()?;
+        let z = self.table_z;
+        let model = &self.model;
+        let az = y.atan2(x);
+        let reach = |t: &TipTarget| {
+            ik_closest(model, t, &from)
+                .ok()
+                .and_then(|s| s.valid().ok())
+                .is_some()
+        };
+        let plan = [-90.0f64, -80.0, -70.0, -60.0, -50.0, -45.0]
+            .into_iter()
+            .find_map(|deg| {
+                let pitch = deg.to_radians();
+                let axis =
+                    Vector3::new(az.cos() * pitch.cos(), az.sin() * pitch.cos(), pitch.sin());
+                let down = Vector3::new(x, y, z);
+                let touch = TipTarget {
+                    position: down,
+                    pitch,
+                };
+                let approach = TipTarget {
+                    position: down - axis * APPROACH_M,
+                    pitch,
+                };
+                (reach(&touch) && reach(&approach)).then_some((pitch, touch, approach))
+            });
+        let Some((pitch, touch, approach)) = plan else {
+            bail!(
+                "touch: ({:.1}, {:.1}) mm on the table is out of reach with a stylus pitch between -90 and -45 deg; nothing moved",
+                x * 1000.0,
+                y * 1000.0
+            );
+        };
+        self.move_tip(&approach.position, pitch)?;
+        let q = self.move_tip(&touch.position, pitch)?;
+        let tip = forward(&self.model, &q)
+            .stylus(&self.model)
+            .translation
+            .vector;
+        self.move_tip(&approach.position, pitch)?;
+        Ok(Touched {
+            pitch_rad: pitch,
+            tip_m: [tip.x, tip.y, tip.z],
+            error_mm: (tip - touch.position).norm() * 1000.0,
+        })
+    }
+
+    /// The camera's optical frame at the measured configuration (OpenCV convention).
+    ///
+    /// # Errors
+    /// The arm cannot be read.
+    pub fn camera_pose(&mut self) -> Result<Pose> {
+        let q = self.target.read()?.position;
+        Ok(forward(&self.model, &q).camera_optical(&self.model))
+    }
+
+    /// Set the simulated table's candies (the scene [`Session::look`] renders).
+    #[cfg(feature = "vision")]
+    pub fn set_scene(&mut self, candies: Vec<arm_vision::scene::Candy>) {
+        self.scene = candies;
+    }
+
+    /// The camera's image at the present pose: rendered from the session's scene on the
+    /// simulated arm (a real camera is not wired into sessions yet).
+    ///
+    /// # Errors
+    /// A real arm; a scene that cannot be rendered.
+    #[cfg(feature = "vision")]
+    pub fn look(&mut self) -> Result<arm_vision::Image> {
+        if self.target.sim().is_none() {
+            bail!(
+                "look: sessions render the camera image on the simulated arm only; use `arm-cli probe --camera` for a real camera"
+            );
+        }
+        let camera = self.camera_pose()?;
+        let mut sc = arm_vision::scene::SceneConfig::new(0, camera);
+        sc.table_z = self.table_z;
+        sc.candies = Some(self.scene.clone());
+        Ok(arm_vision::scene::render_scene(&sc)
+            .context("cannot render the camera image")?
+            .image)
+    }
+
+    /// End the run: close the recording, then (after any motion) send the arm to its rest
+    /// pose, torque off ([`end_run`]). Returns `result` unless ending failed.
+    ///
+    /// # Errors
+    /// `result`'s error first, then a recording that cannot be closed, then a failed end.
+    pub fn end<R>(mut self, result: Result<R>) -> Result<R> {
+        let rec = self.recorder.take().map(Recorder::finish);
+        let ended = self
+            .moved
+            .then(|| end_run(&self.model, self.target.as_mut(), &self.spec, self.on_alarm));
+        let r = result?;
+        if let Some(rec) = rec {
+            rec.context("cannot close the recording")?;
+        }
+        if let Some(e) = ended {
+            e?;
+        }
+        Ok(r)
+    }
+}
+
+/// What a touch did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Touched {
+    /// The stylus pitch used, rad.
+    pub pitch_rad: f64,
+    /// The measured tip at the touch, m.
+    pub tip_m: [f64; 3],
+    /// Distance of the measured tip from the table point, mm.
+    pub error_mm: f64,
+}
+
+/// Read a task from a TOML file (unknown fields refused, missing ones defaulted): the one
+/// place a task file is read.
+///
+/// # Errors
+/// As [`crate::tasks::spec::load`].
+pub fn load_task<T: Task>(path: &std::path::Path) -> Result<T> {
+    crate::tasks::spec::load(path)
+}
