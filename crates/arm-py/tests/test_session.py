@@ -58,14 +58,14 @@ def test_moves_that_cannot_be_made_are_refused_with_the_reason():
 @pytest.mark.skipif(not ac.HAS_VISION, reason="the build has no vision part")
 def test_look_renders_the_camera_at_the_measured_pose():
     with ac.Session.simulated(seed=4) as s:
-        s.move_tip([0.15, 0.0, 0.12], -math.pi / 2)
+        s.move_tip([0.15, 0.0, 0.08], -math.pi / 2)
         pose = s.camera_pose()
         np.testing.assert_allclose(pose, ac.camera_optical_pose(s.positions()), atol=1e-12)
         # Looking down: the optical axis points at the table.
         assert pose[2, 2] < -0.9
         img = s.look()
         assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
-        s.move_tip([0.15, 0.05, 0.12], -math.pi / 2)
+        s.move_tip([0.15, 0.05, 0.08], -math.pi / 2)
         other = s.look()
         # A different view of the same table.
         assert np.abs(img.astype(int) - other.astype(int)).mean() > 1.0
