@@ -81,14 +81,14 @@ pub fn plan_joint_move(
         model.check_limits(&s.q).with_context(|| {
             format!("the path leaves the joint limits at t = {t:.2} s; nothing moved")
         })?;
+        crate::session::check_above_table(
+            model,
+            [(t, s.q)],
+            table_z + TABLE_CLEARANCE_M,
+            "the path",
+        )?;
         samples.push((t, s));
     }
-    crate::session::check_above_table(
-        model,
-        samples.iter().map(|(t, s)| (*t, s.q)),
-        table_z + TABLE_CLEARANCE_M,
-        "the path",
-    )?;
     Ok(Move { samples })
 }
 
