@@ -60,6 +60,8 @@ pub struct RunSummary {
     pub max_circle_error_mm: f64,
     /// The recording, when one was written.
     pub recording: Option<String>,
+    /// Set when the cycles ran below the control rate: by how much and why.
+    pub rate_warning: Option<String>,
 }
 
 /// Set by Ctrl-C; the running loop polls it. The handler is installed once per process.
@@ -230,6 +232,7 @@ fn summarise(
         rms_tip_error_mm: (sq_tip / n.max(1) as f64).sqrt(),
         max_circle_error_mm: max_circle,
         recording: None,
+        rate_warning: r.rate_warning(crate::tasks::spec::CONTROL_RATE_HZ),
     }
 }
 
@@ -253,6 +256,9 @@ pub fn print_summary(s: &RunSummary) {
         "  loop rate {:.1} Hz (trajectory time), {:.0} cycles/s wall",
         s.loop_rate_hz, s.wall_rate_hz
     );
+    if let Some(w) = &s.rate_warning {
+        println!("  WARNING: {w}");
+    }
     println!(
         "  planned - measured, max (rad): {:.4} {:.4} {:.4} {:.4}",
         s.max_joint_error_rad[0],

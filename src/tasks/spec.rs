@@ -44,10 +44,11 @@ pub fn load<T: DeserializeOwned + Serialize>(path: &Path) -> Result<T> {
     let text = crate::files::read_text(path, crate::files::MAX_SETTINGS_BYTES)
         .with_context(|| format!("cannot read the task file {}", path.display()))?;
     crate::files::from_toml(&text).map_err(|e| {
+        // The message keeps its lines: a TOML error's caret is on the line below the text.
         anyhow::anyhow!(
-            "task file {}: {}",
+            "task file {}:\n{}",
             path.display(),
-            e.to_string().trim_end().replace('\n', " ")
+            e.to_string().trim_end()
         )
     })
 }

@@ -132,6 +132,21 @@ fn a_servo_heating_during_circle_stops_the_run_naming_it() {
     assert!(o.status.success(), "{}", text(&o));
 }
 
+#[test]
+fn a_circle_that_falls_behind_its_rate_warns_and_names_the_latency_timer() {
+    let cfg = config_dir("rate");
+    let o = run_env(&["circle", "--fast", "--latency-timer-ms", "16"], &cfg);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(
+        t.contains("WARNING: the run fell behind its rate") && t.contains("--fix-latency"),
+        "{t}"
+    );
+    let o = run_env(&["circle", "--fast"], &cfg);
+    let t = text(&o);
+    assert!(o.status.success() && !t.contains("fell behind"), "{t}");
+}
+
 /// Per `/servo_health` message: its stamp (ns) and, per status, (name, level,
 /// temperature deg C, voltage V).
 type Health = Vec<(u64, Vec<(String, u8, f64, f64)>)>;
