@@ -57,6 +57,8 @@ pub struct BusStats {
     pub servo_errors: u64,
     /// Packets sent without a reply (sync writes, broadcasts).
     pub unanswered_writes: u64,
+    /// Echoes of our own requests received (an adapter with TX and RX bridged), skipped.
+    pub echoes: u64,
 }
 
 /// A servo's answer to a ping.
@@ -107,9 +109,22 @@ pub struct Bus<T: Transport> {
     tx: Vec<u8>,
     rx: Vec<u8>,
     decoder: StreamDecoder<2048>,
+    /// Bytes of the last request sent (`tx[..sent]`), to tell its echo.
+    sent: usize,
     stats: BusStats,
     alarms: [u8; 256],
     pending_alarm: Option<(u8, u8)>,
+}
+
+/// Whether a Protocol 1.0 frame is the request `sent`, byte for byte
+/// (`FF FF ID LEN INST PARAMS.. CHK`).
+fn is_echo(sent: &[u8], id: u8, instruction: u8, params: &crate::protocol::Params<'_>) -> bool {
+    let n = sent.len();
+    n >= 6
+        && id == sent[2]
+        && instruction == sent[4]
+        && params.len() == n - 6
+        && params.iter().eq(sent[5..n - 1].iter().copied())
 }
 
 /// Where received data goes.
@@ -157,6 +172,7 @@ impl<T: Transport> Bus<T> {
             protocol,
             config,
             tx: vec![0; 2048],
+            sent: 0,
             rx: vec![0; 512],
             decoder: StreamDecoder::new(protocol),
             stats: BusStats::default(),
@@ -282,6 +298,14 @@ impl<T: Transport> Bus<T> {
             let got = match self.decoder.next_frame() {
                 Some(Ok(f)) => {
                     let status = match self.protocol {
+                        // An adapter that echoes what it sends (TX and RX bridged, a
+                        // half-duplex converter without echo suppression): the request comes
+                        // back first and would read as a status whose error byte is the
+                        // instruction. Not for us: the servo's status follows.
+                        Protocol::V1 if is_echo(&self.tx[..self.sent], f.id, f.instruction, &f.params) => {
+                            self.stats.echoes += 1;
+                            None
+                        }
                         Protocol::V1 => Some((f.id, f.instruction)),
                         Protocol::V2 if f.instruction == ins::STATUS => {
                             f.params.get(0).map(|e| (f.id, e))
@@ -374,6 +398,7 @@ impl<T: Transport> Bus<T> {
         self.transport.discard_input()?;
         self.decoder.clear();
         self.transport.write_all(&self.tx[..n])?;
+        self.sent = n;
         Ok(())
     }
 

@@ -45,17 +45,95 @@ fn task_from<T: DeserializeOwned + serde::Serialize + Default>(
         let p = PathBuf::from(path.extract::<String>()?);
         return arm::tasks::spec::load(&p).map_err(|e| bad_arg("task", format!("{e:#}")));
     }
-    let json = task
-        .py()
-        .import("json")?
-        .call_method1("dumps", (task,))
-        .map_err(|_| {
-            bad_arg(
-                "task",
-                "pass a dict of the task's fields or a TOML file's path",
-            )
-        })?;
-    serde_json::from_str(&json.extract::<String>()?).map_err(|e| bad_arg("task", e))
+    if !task.is_instance_of::<PyDict>() {
+        return Err(bad_arg(
+            "task",
+            "pass a dict of the task's fields or a TOML file's path",
+        ));
+    }
+    let value = json_of(task, "")?;
+    serde_json::from_value(value).map_err(|e| bad_arg("task", e))
+}
+
+/// A Python value of a task dict as JSON: dicts, lists, tuples and numpy arrays, numbers
+/// (numpy's too), strings, bools, None. A value that is no number, or a number that is
+/// not finite, is refused naming its field (`path`).
+fn json_of(v: &Bound<'_, PyAny>, path: &str) -> PyResult<serde_json::Value> {
+    use serde_json::Value;
+    let field = |p: &str| {
+        if p.is_empty() {
+            "the task".to_owned()
+        } else {
+            p.to_owned()
+        }
+    };
+    if v.is_none() {
+        return Ok(Value::Null);
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        let mut m = serde_json::Map::new();
+        for (k, x) in d.iter() {
+            let key: String = k.extract().map_err(|_| {
+                bad_arg("task", format!("{}: field names are strings", field(path)))
+            })?;
+            let sub = if path.is_empty() {
+                key.clone()
+            } else {
+                format!("{path}.{key}")
+            };
+            m.insert(key, json_of(&x, &sub)?);
+        }
+        return Ok(Value::Object(m));
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(Value::String(v.extract()?));
+    }
+    if v.is_instance_of::<pyo3::types::PyBool>() {
+        return Ok(Value::Bool(v.extract()?));
+    }
+    // numpy arrays and scalars: their Python values.
+    if v.hasattr("tolist")?
+        && !v.is_instance_of::<pyo3::types::PyInt>()
+        && !v.is_instance_of::<pyo3::types::PyFloat>()
+    {
+        return json_of(&v.call_method0("tolist")?, path);
+    }
+    if let Ok(seq) = v.cast::<pyo3::types::PyList>() {
+        return seq
+            .iter()
+            .enumerate()
+            .map(|(i, x)| json_of(&x, &format!("{}[{i}]", field(path))))
+            .collect::<PyResult<_>>()
+            .map(Value::Array);
+    }
+    if let Ok(seq) = v.cast::<pyo3::types::PyTuple>() {
+        return seq
+            .iter()
+            .enumerate()
+            .map(|(i, x)| json_of(&x, &format!("{}[{i}]", field(path))))
+            .collect::<PyResult<_>>()
+            .map(Value::Array);
+    }
+    if v.is_instance_of::<pyo3::types::PyInt>() {
+        if let Ok(i) = v.extract::<i64>() {
+            return Ok(Value::from(i));
+        }
+    }
+    match v.extract::<f64>() {
+        Ok(x) if x.is_finite() => Ok(Value::from(x)),
+        Ok(x) => Err(bad_arg(
+            "task",
+            format!("{} is {x}; give a finite number", field(path)),
+        )),
+        Err(_) => Err(bad_arg(
+            "task",
+            format!(
+                "{} is of type {}, which a task cannot hold; give a number, a string, a list or a dict",
+                field(path),
+                v.get_type().name()?
+            ),
+        )),
+    }
 }
 
 /// A value as a Python object (through JSON): dicts, lists, numbers, strings.

@@ -79,3 +79,14 @@ def test_a_bad_task_names_its_field():
         ac.run_circle(task={"knots": 1})
     with pytest.raises(ValueError, match="candies"):
         ac.run_probe(candies=0)
+
+
+def test_task_dicts_take_numpy_values_and_name_a_value_that_is_no_number():
+    # numpy scalars and arrays are the values a student has at hand.
+    task = {"knots": np.int64(9), "centre_mm": np.array([150.0, 0.0, 120.0])}
+    r = ac.run_circle(task=task, record=None)
+    assert r["task"]["knots"] == 9
+    with pytest.raises(ValueError, match=r"^task: centre_mm\[2\] is nan; give a finite number"):
+        ac.run_circle(task={"centre_mm": [150.0, 0.0, float("nan")]})
+    with pytest.raises(ValueError, match=r"^task: knots is of type object"):
+        ac.run_circle(task={"knots": object()})

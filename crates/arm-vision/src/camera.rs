@@ -203,6 +203,7 @@ impl Intrinsics {
         let path = path.as_ref();
         let text = read_text(path)?;
         let fmt_err = |reason: String| Error::Format {
+            what: "intrinsics",
             path: path.to_path_buf(),
             reason,
         };
@@ -232,6 +233,7 @@ impl Intrinsics {
         self.validate()?;
         let path = path.as_ref();
         let fmt_err = |reason: String| Error::Format {
+            what: "intrinsics",
             path: path.to_path_buf(),
             reason,
         };

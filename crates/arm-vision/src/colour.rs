@@ -204,6 +204,7 @@ impl ColourModel {
             serde_json::from_str(&text).map_err(|e| e.to_string())
         }
         .map_err(|reason| Error::Format {
+            what: "colour-model",
             path: path.to_path_buf(),
             reason: format!("not a colour model ({reason}); see ColourModel::lab() for the fields"),
         })?;

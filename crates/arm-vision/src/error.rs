@@ -153,9 +153,11 @@ pub enum Error {
         /// The OS error.
         source: std::io::Error,
     },
-    /// An intrinsics file could not be parsed or written.
-    #[error("intrinsics file {path}: {reason}")]
+    /// A settings file (intrinsics, a colour model) could not be parsed or written.
+    #[error("{what} file {path}: {reason}")]
     Format {
+        /// What the file holds ("intrinsics", "colour-model").
+        what: &'static str,
         /// The file.
         path: PathBuf,
         /// What is wrong in it.

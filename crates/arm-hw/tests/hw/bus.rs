@@ -310,3 +310,29 @@ fn unsupported_baud_rates_are_refused_before_any_io() {
             .collect::<Vec<_>>()
     );
 }
+
+#[test]
+fn an_adapter_that_echoes_its_requests_is_heard_through() {
+    // TX and RX bridged: every request comes back before the servo's status. On Protocol
+    // 1.0 the echo reads as a status whose error byte is the instruction ("goal outside
+    // the angle limits" for a read); the bus must skip it.
+    let mut sim = arm_hw::sim::ServoBus::course_arm(Protocol::V1);
+    let answer = move |request: &[u8], t: f64, queue: &mut Arrivals| {
+        for &b in request {
+            queue.push(t, b);
+        }
+        let mut out = Vec::new();
+        sim.receive(request, t, 1_000_000, &mut out);
+        for (at, b) in out {
+            queue.push(at, b);
+        }
+    };
+    let mut bus = Bus::new(ScriptedTransport::from_fn(answer), Protocol::V1);
+    assert_eq!(bus.ping(2).expect("ping through the echo").id, 2);
+    let mut pos = [0u8; 2];
+    bus.read(2, 36, &mut pos).expect("a read through the echo");
+    assert!(u16::from_le_bytes(pos) <= 1023, "{pos:?}");
+    bus.write(2, 30, &500u16.to_le_bytes())
+        .expect("a write through the echo");
+    assert!(bus.stats().echoes >= 3, "{:?}", bus.stats());
+}

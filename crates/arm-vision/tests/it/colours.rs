@@ -153,6 +153,11 @@ fn colour_models_load_from_files() {
     std::fs::write(&bad, r#"{"classes": []}"#).unwrap();
     let e = ColourModel::load(&bad).unwrap_err();
     assert!(e.to_string().contains("colour model"), "{e}");
+    // The error names the kind of file it read, not another.
+    assert!(
+        e.to_string().starts_with("colour-model file") && !e.to_string().contains("intrinsics"),
+        "{e}"
+    );
     assert!(ColourModel::load(dir.join("missing.json")).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
