@@ -86,7 +86,7 @@ def test_task_dicts_take_numpy_values_and_name_a_value_that_is_no_number():
     task = {"knots": np.int64(9), "centre_mm": np.array([150.0, 0.0, 120.0])}
     r = ac.run_circle(task=task, record=None)
     assert r["task"]["knots"] == 9
-    with pytest.raises(ValueError, match=r"^task: centre_mm\[2\] is nan; give a finite number"):
+    with pytest.raises(ValueError, match=r"^task: centre_mm\[2\] is NaN; give a finite number"):
         ac.run_circle(task={"centre_mm": [150.0, 0.0, float("nan")]})
     with pytest.raises(ValueError, match=r"^task: knots is of type object"):
         ac.run_circle(task={"knots": object()})
