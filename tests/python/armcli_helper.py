@@ -1,4 +1,4 @@
-"""Find (and build when needed) the `arm-cli` binary for the Python tests."""
+"""The `arm-cli` binary for the Python tests (the release one `make test` builds), and helpers."""
 
 import json
 import os
@@ -19,15 +19,9 @@ ARM_TOPICS = {
 
 
 def arm_cli() -> Path:
-    """The `arm-cli` binary: $ARM_CLI, else built by cargo."""
-    env = os.environ.get("ARM_CLI")
-    if env:
-        return Path(env)
-    subprocess.run(
-        ["cargo", "build", "--quiet", "-p", "arm", "--bins"], cwd=REPO, check=True
-    )
-    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
-    return target / "debug" / "arm-cli"
+    """The `arm-cli` binary these tests run: the release one that `make test` builds (or
+    $ARM_CLI). Building a debug one here cost a clean clone minutes of compiling."""
+    return Path(release_arm_cli())
 
 
 def release_arm_cli() -> str:
