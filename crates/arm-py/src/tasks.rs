@@ -98,19 +98,11 @@ fn json_of(v: &Bound<'_, PyAny>, path: &str) -> PyResult<serde_json::Value> {
     {
         return json_of(&v.call_method0("tolist")?, path);
     }
-    if let Ok(seq) = v.cast::<pyo3::types::PyList>() {
-        return seq
-            .iter()
+    if v.is_instance_of::<pyo3::types::PyList>() || v.is_instance_of::<pyo3::types::PyTuple>() {
+        return v
+            .try_iter()?
             .enumerate()
-            .map(|(i, x)| json_of(&x, &format!("{}[{i}]", field(path))))
-            .collect::<PyResult<_>>()
-            .map(Value::Array);
-    }
-    if let Ok(seq) = v.cast::<pyo3::types::PyTuple>() {
-        return seq
-            .iter()
-            .enumerate()
-            .map(|(i, x)| json_of(&x, &format!("{}[{i}]", field(path))))
+            .map(|(i, x)| json_of(&x?, &format!("{}[{i}]", field(path))))
             .collect::<PyResult<_>>()
             .map(Value::Array);
     }
