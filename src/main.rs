@@ -34,6 +34,12 @@ enum Command {
     /// Problem 11b: find the red candies with the camera and touch each (simulated arm).
     #[cfg(feature = "vision")]
     Probe(arm::cmd::probe::ProbeArgs),
+    /// Follow a line drawn on the table with the stylus (camera, simulated arm).
+    #[cfg(feature = "vision")]
+    Trace(arm::cmd::trace::TraceArgs),
+    /// Find the circles drawn on the table and touch each centre (camera, simulated arm).
+    #[cfg(feature = "vision")]
+    Rings(arm::cmd::rings::RingsArgs),
     /// Write the assignment's answers (problems 1-10, 11b) as Markdown with figures.
     #[cfg(feature = "vision")]
     Report(arm::cmd::report::ReportArgs),
@@ -84,6 +90,10 @@ fn main() -> ExitCode {
         Command::Home(a) => arm::cmd::motion::run_home(&a),
         #[cfg(feature = "vision")]
         Command::Probe(a) => arm::cmd::probe::run(&a),
+        #[cfg(feature = "vision")]
+        Command::Trace(a) => arm::cmd::trace::run(&a),
+        #[cfg(feature = "vision")]
+        Command::Rings(a) => arm::cmd::rings::run(&a),
         #[cfg(feature = "vision")]
         Command::Report(a) => arm::cmd::report::run(&a),
         #[cfg(feature = "vision")]

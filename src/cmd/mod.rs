@@ -16,8 +16,12 @@ pub mod ports;
 pub mod probe;
 pub mod recover;
 #[cfg(feature = "vision")]
+pub mod rings;
+#[cfg(feature = "vision")]
 pub mod report;
 pub mod setup;
+#[cfg(feature = "vision")]
+pub mod trace;
 pub mod urdf;
 
 /// An error and its causes on one line, `a: b: c`, leaving out a cause whose text the

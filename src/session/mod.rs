@@ -92,6 +92,8 @@ pub struct Session {
     pub table_z: f64,
     #[cfg(feature = "vision")]
     scene: Vec<arm_vision::scene::Candy>,
+    #[cfg(feature = "vision")]
+    marks: Vec<arm_vision::marks::Mark>,
 }
 
 impl Session {
@@ -131,6 +133,8 @@ impl Session {
             table_z: TABLE_Z_M,
             #[cfg(feature = "vision")]
             scene: Vec::new(),
+            #[cfg(feature = "vision")]
+            marks: Vec::new(),
         })
     }
 
@@ -392,6 +396,56 @@ impl Session {
         })
     }
 
+    /// Follow a planned joint path `samples` (`(t, state)` at the control rate, starting
+    /// where the arm is or close to it), recorded: the arm settles on the first sample
+    /// with its sag taken out, then follows with `tracking`'s lead and sag correction (as
+    /// the circle does). Checked against the table before anything moves.
+    ///
+    /// # Errors
+    /// An empty path, a path through the table, a failed cycle, Ctrl-C.
+    pub fn follow_path(
+        &mut self,
+        samples: &[(f64, arm_core::trajectory::JointState)],
+        tracking: &crate::tasks::spec::Tracking,
+    ) -> Result<crate::tasks::drive::Followed> {
+        let Some((_, first)) = samples.first() else {
+            bail!("follow_path: an empty path");
+        };
+        let first = first.q;
+        self.check_table(samples.iter().map(|(t, s)| (*t, s.q)), "the path")?;
+        let model = self.model;
+        let correction = if tracking.gain_per_s > 0.0 {
+            let (goal, _) = self
+                .drive(true, |d| d.settle(&model, &first, 2, SETTLE_S))
+                .context("cannot settle the arm on the path's first point")?;
+            goal - first
+        } else {
+            Joints::zeros()
+        };
+        let commands: Vec<JointSample> = samples
+            .iter()
+            .map(|(_, s)| JointSample {
+                position: s.q,
+                velocity: s.qd,
+                effort: Joints::zeros(),
+            })
+            .collect();
+        let tracking = *tracking;
+        self.drive(true, |d| {
+            let mut opts = d.options(commands.len());
+            opts.lead_s = tracking.lead_ms / 1000.0;
+            opts.tracking_gain = tracking.gain_per_s;
+            opts.max_correction = crate::tasks::run_circle::MAX_CORRECTION_RAD;
+            opts.initial_correction = correction;
+            opts.max_start_distance = crate::tasks::run_circle::MAX_CORRECTION_RAD + 0.1;
+            let f = d.follow(&commands, &opts)?;
+            if f.interrupted() {
+                bail!("stopped by Ctrl-C; the arm holds its position");
+            }
+            Ok(f)
+        })
+    }
+
     /// The camera's optical frame at the measured configuration (OpenCV convention).
     ///
     /// # Errors
@@ -405,6 +459,20 @@ impl Session {
     #[cfg(feature = "vision")]
     pub fn set_scene(&mut self, candies: Vec<arm_vision::scene::Candy>) {
         self.scene = candies;
+    }
+
+    /// Draw pen marks (lines, rings) on the simulated table (what [`Session::look`]
+    /// renders besides the candies).
+    ///
+    /// # Errors
+    /// A mark with a bad number, named.
+    #[cfg(feature = "vision")]
+    pub fn set_marks(&mut self, marks: Vec<arm_vision::marks::Mark>) -> Result<()> {
+        for m in &marks {
+            m.validate().context("the marks on the table")?;
+        }
+        self.marks = marks;
+        Ok(())
     }
 
     /// The camera's image at the present pose: rendered from the session's scene on the
@@ -423,6 +491,7 @@ impl Session {
         let mut sc = arm_vision::scene::SceneConfig::new(0, camera);
         sc.table_z = self.table_z;
         sc.candies = Some(self.scene.clone());
+        sc.marks.clone_from(&self.marks);
         Ok(arm_vision::scene::render_scene(&sc)
             .context("cannot render the camera image")?
             .image)
@@ -467,4 +536,40 @@ pub struct Touched {
 /// As [`crate::tasks::spec::load`].
 pub fn load_task<T: Task>(path: &std::path::Path) -> Result<T> {
     crate::tasks::spec::load(path)
+}
+
+/// A configuration (near home) that puts the camera's optical centre at `xy` (m) and
+/// `height` above the table `table_z` (m) looking straight down (the stylus vertical), and
+/// the camera's pose there; lower heights are tried, down to 80 mm, when out of reach.
+///
+/// # Errors
+/// No such configuration within the limits.
+#[cfg(feature = "vision")]
+pub fn camera_view(
+    model: &ArmModel,
+    xy: [f64; 2],
+    height: f64,
+    table_z: f64,
+) -> Result<(Joints, Pose)> {
+    let home = crate::tasks::motion::home();
+    let mut h = height;
+    while h >= 0.08 - 1e-9 {
+        let q = crate::tasks::probe::tip_for_camera(
+            model,
+            (xy[0], xy[1]),
+            table_z + h,
+            -core::f64::consts::FRAC_PI_2,
+            &home,
+        );
+        if let Some(q) = q {
+            return Ok((q, forward(model, &q).camera_optical(model)));
+        }
+        h -= 0.01;
+    }
+    bail!(
+        "no configuration puts the camera {:.0} mm or lower above ({:.1}, {:.1}) mm looking down",
+        height * 1000.0,
+        xy[0] * 1000.0,
+        xy[1] * 1000.0
+    )
 }

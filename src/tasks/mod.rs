@@ -8,6 +8,10 @@ pub mod motion;
 pub mod plan;
 #[cfg(feature = "vision")]
 pub mod probe;
+#[cfg(feature = "vision")]
+pub mod rings;
 pub mod run_circle;
 pub mod spec;
 pub mod target;
+#[cfg(feature = "vision")]
+pub mod trace;

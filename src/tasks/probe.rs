@@ -230,7 +230,9 @@ pub struct View {
     pub camera: Pose,
 }
 
-fn tip_for_camera(
+/// The configuration (closest to `q_ref`) that puts the camera's optical centre at
+/// `cam_xy` (m) and `height` (m, base frame) with the stylus at `pitch` (rad), if any.
+pub fn tip_for_camera(
     model: &ArmModel,
     cam_xy: (f64, f64),
     height: f64,

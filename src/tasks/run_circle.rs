@@ -19,7 +19,7 @@ use crate::tasks::plan::{ReportPlan, plan_circle};
 use crate::tasks::spec::{CircleTask, Outputs, TargetSpec, ValidCircle};
 
 /// Largest tracking correction of a joint, rad.
-const MAX_CORRECTION_RAD: f64 = 0.2;
+pub(crate) const MAX_CORRECTION_RAD: f64 = 0.2;
 /// Time each settling goal on the first point is held, s.
 const SETTLE_S: f64 = 0.3;
 

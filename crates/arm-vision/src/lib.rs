@@ -41,6 +41,7 @@ pub mod colour;
 pub mod detect;
 pub mod error;
 pub mod image;
+pub mod marks;
 pub mod scene;
 
 pub use camera::{CANDY_CENTRE_HEIGHT_M, Intrinsics, Ray, Triangulated};

@@ -146,6 +146,8 @@ pub struct SceneConfig {
     pub blur_sigma_px: f64,
     /// Explicit candies to draw instead of random ones.
     pub candies: Option<Vec<Candy>>,
+    /// Pen marks drawn on the table ([`crate::marks`]).
+    pub marks: Vec<crate::marks::Mark>,
 }
 
 impl SceneConfig {
@@ -180,6 +182,7 @@ impl SceneConfig {
             noise_sigma: 3.0,
             blur_sigma_px: 0.0,
             candies: None,
+            marks: Vec::new(),
         }
     }
 
@@ -508,6 +511,7 @@ fn draw(cfg: &SceneConfig, candies: &[Candy], rng: &mut StdRng) -> Result<Image>
     let table_rgb = [0.86, 0.85, 0.82];
     let ambient = 0.35;
     let diffuse = 0.65;
+    let ink = crate::marks::Ink::new(&cfg.marks)?;
 
     // Nearest candy hit per pixel, searching only each candy's box in the image.
     let mut depth = vec![f64::INFINITY; w * h];
@@ -595,7 +599,9 @@ fn draw(cfg: &SceneConfig, candies: &[Candy], rng: &mut StdRng) -> Result<Image>
                 }
             }
             let s = (ambient + diffuse * lit) * gain(&p);
-            ([table_rgb[0], table_rgb[1], table_rgb[2]], s)
+            // A pixel's footprint on the table: its distance over the focal length.
+            let footprint = t * d.norm() / intr.fx;
+            (ink.table_rgb(&p, footprint, table_rgb), s)
         } else {
             // Above the horizon: a dim wall.
             ([0.2, 0.2, 0.2], 1.0)
