@@ -319,6 +319,67 @@ pub fn plan_trace(
     bail!("the line found is out of reach at every stylus pitch between -90 and -45 deg")
 }
 
+/// What [`trace_on`] did.
+#[derive(Debug, Clone, Serialize)]
+pub struct Traced {
+    /// The stylus pitch, rad.
+    pub pitch_rad: f64,
+    /// The planned path, at the control rate.
+    #[serde(skip)]
+    pub path: Vec<(f64, JointState)>,
+    /// The measured tip at every cycle of the trace, m.
+    pub tips_m: Vec<[f64; 3]>,
+}
+
+/// Trace the table path `pts` (x y, m, in order) on the table `table_z` at `speed` (m/s)
+/// with the session's arm: above the start, down on it, along the path at constant speed
+/// ([`plan_trace`], IK branches closest to `from`) with `tracking`, and up again. Returns
+/// the measured tip of every cycle along the path.
+///
+/// # Errors
+/// A path too short or out of reach (nothing moved), a failed move.
+pub fn trace_on(
+    s: &mut Session,
+    pts: &[Point2<f64>],
+    table_z: f64,
+    speed: f64,
+    tracking: &Tracking,
+    from: &Joints,
+) -> Result<Traced> {
+    let model = *s.model();
+    let (pitch, path) = plan_trace(&model, pts, table_z, speed, from)?;
+    let first = path.first().map(|(_, st)| st.q).context("an empty path")?;
+    let last = path.last().map(|(_, st)| st.q).context("an empty path")?;
+    let lift = |q: &Joints| {
+        let tip = forward(&model, q).stylus(&model).translation.vector;
+        let az = tip.y.atan2(tip.x);
+        let axis = Vector3::new(az.cos() * pitch.cos(), az.sin() * pitch.cos(), pitch.sin());
+        tip - axis * APPROACH_M
+    };
+    s.move_tip(&lift(&first), pitch)
+        .context("cannot reach above the path's start")?;
+    let start = forward(&model, &first).stylus(&model).translation.vector;
+    s.move_tip(&start, pitch)
+        .context("cannot put the stylus on the path's start")?;
+    let followed = s.follow_path(&path, tracking)?;
+    s.move_tip(&lift(&last), pitch)
+        .context("cannot lift the stylus from the path's end")?;
+    let tips_m = followed
+        .measured
+        .iter()
+        .flatten()
+        .map(|m| {
+            let tip = forward(&model, &m.position).stylus(&model).translation.vector;
+            [tip.x, tip.y, tip.z]
+        })
+        .collect();
+    Ok(Traced {
+        pitch_rad: pitch,
+        path,
+        tips_m,
+    })
+}
+
 /// Distance of `tip` (m) from the line `line` on the table `table_z`, m.
 fn line_distance(line: &[[f64; 2]], tip: &Vector3<f64>, table_z: f64) -> f64 {
     polyline_distance(line, [tip.x, tip.y]).hypot(tip.z - table_z)
@@ -374,34 +435,12 @@ impl Task for TraceTask {
             .map(|p| polyline_distance(&plan.line, [p.x, p.y]))
             .collect();
         let (found_max, found_rms) = max_rms(&d);
-        let model = *s.model();
-        let speed = self.speed_mm_s / 1000.0;
-        let (pitch, path) = plan_trace(&model, &found, self.table_z, speed, &view)?;
-        let first = path.first().map(|(_, st)| st.q).context("an empty path")?;
-        let last = path.last().map(|(_, st)| st.q).context("an empty path")?;
-        let lift = |q: &Joints| {
-            let f = forward(&model, q);
-            let tip = f.stylus(&model).translation.vector;
-            let az = tip.y.atan2(tip.x);
-            let axis = Vector3::new(az.cos() * pitch.cos(), az.sin() * pitch.cos(), pitch.sin());
-            tip - axis * APPROACH_M
-        };
-        s.move_tip(&lift(&first), pitch)
-            .context("cannot reach above the line's start")?;
-        let start = forward(&model, &first).stylus(&model).translation.vector;
-        s.move_tip(&start, pitch)
-            .context("cannot put the stylus on the line's start")?;
-        let followed = s.follow_path(&path, &self.tracking)?;
-        s.move_tip(&lift(&last), pitch)
-            .context("cannot lift the stylus from the line's end")?;
-        let dist: Vec<f64> = followed
-            .measured
+        let t = trace_on(s, &found, self.table_z, self.speed_mm_s / 1000.0, &self.tracking, &view)?;
+        let (pitch, path) = (t.pitch_rad, &t.path);
+        let dist: Vec<f64> = t
+            .tips_m
             .iter()
-            .flatten()
-            .map(|m| {
-                let tip = forward(&model, &m.position).stylus(&model).translation.vector;
-                line_distance(&plan.line, &tip, self.table_z) * 1000.0
-            })
+            .map(|tip| line_distance(&plan.line, &Vector3::from(*tip), self.table_z) * 1000.0)
             .collect();
         if dist.is_empty() {
             bail!("no cycle of the trace could read the arm");

@@ -33,6 +33,8 @@ mod dynamics;
 mod errors;
 mod hw;
 mod kin;
+#[cfg(feature = "vision")]
+mod marks;
 mod model;
 mod plan;
 mod session;
@@ -54,6 +56,8 @@ fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
     hw::register(m)?;
     #[cfg(feature = "vision")]
     vision::register(m)?;
+    #[cfg(feature = "vision")]
+    marks::register(m)?;
     tasks::register(m)?;
     session::register(m)?;
     Ok(())

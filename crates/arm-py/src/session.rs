@@ -43,16 +43,17 @@ fn joints_out<'py>(py: Python<'py>, q: &Joints) -> PyResult<Bound<'py, PyAny>> {
 impl PySession {
     /// A session on the simulated arm. `record`: an MCAP file to record into; `live`:
     /// `True` (or an address `HOST:PORT`) serves the live page; `seed`: the scene of
-    /// candies the camera sees; `fast`: the simulator's virtual clock as fast as the CPU
-    /// allows (False: real time).
+    /// candies the camera sees; `candies`: how many (0: an empty table); `fast`: the
+    /// simulator's virtual clock as fast as the CPU allows (False: real time).
     #[staticmethod]
-    #[pyo3(signature = (*, record=None, live=None, seed=11, fast=true, model=None))]
+    #[pyo3(signature = (*, record=None, live=None, seed=11, fast=true, model=None, candies=20))]
     fn simulated(
         record: Option<PathBuf>,
         live: Option<&Bound<'_, PyAny>>,
         seed: u64,
         fast: bool,
         model: Option<&Bound<'_, PyArmModel>>,
+        candies: usize,
     ) -> PyResult<Self> {
         let live = match live {
             None => None,
@@ -84,15 +85,19 @@ impl PySession {
         )
         .map_err(err)?;
         #[cfg(feature = "vision")]
-        {
+        if candies > 0 {
             let scene = arm::tasks::probe::ProbeTask {
                 seed,
+                candies,
                 ..arm::tasks::probe::ProbeTask::default()
             };
+            let scene = scene
+                .validate()
+                .map_err(|e| bad_arg("candies", format!("{e:#}")))?;
             session.set_scene(arm::tasks::probe::random_scene(&scene).map_err(err)?);
         }
         #[cfg(not(feature = "vision"))]
-        let _ = seed;
+        let _ = (seed, candies);
         Ok(PySession {
             inner: Some(session),
         })
@@ -153,6 +158,54 @@ impl PySession {
     fn look<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let img = self.session()?.look().map_err(err)?;
         crate::vision::image_to_numpy(py, img)
+    }
+
+    /// Draw pen marks on the simulated table (what `look` shows besides the candies): a
+    /// list of dicts, each `{"line": {"points_m": (N, 2), "width_m": w}}` or
+    /// `{"ring": {"centre_m": (2,), "radius_m": r, "width_m": w}}` (m). Replaces the marks
+    /// drawn before.
+    #[cfg(feature = "vision")]
+    fn draw(&mut self, marks: &Bound<'_, PyAny>) -> PyResult<()> {
+        let value = crate::tasks::json_of(marks, "marks")?;
+        let marks: Vec<arm_vision::marks::Mark> =
+            serde_json::from_value(value).map_err(|e| bad_arg("marks", e))?;
+        self.session()?
+            .set_marks(marks)
+            .map_err(|e| bad_arg("marks", format!("{e:#}")))
+    }
+
+    /// Trace the table path `points` ((N, 2) m, in order) with the stylus touching the
+    /// table at `speed` m/s (constant, ramped at the ends): above the start, down, along,
+    /// up again. Returns a dict: pitch_rad, tips_m (the measured tip of every cycle along
+    /// the path, a list of (x, y, z) m).
+    #[cfg(feature = "vision")]
+    #[pyo3(signature = (points, speed=0.02))]
+    fn trace<'py>(
+        &mut self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        speed: f64,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        if !(speed.is_finite() && (0.001..=0.1).contains(&speed)) {
+            return Err(bad_arg("speed", "must be between 0.001 and 0.1 m/s"));
+        }
+        let r = crate::convert::rows::<2>(points, "points")?;
+        let pts: Vec<nalgebra::Point2<f64>> = (0..r.n)
+            .map(|i| nalgebra::Point2::from(r.row::<2>(i)))
+            .collect();
+        let s = self.session()?;
+        let from = s.goal().map_err(err)?;
+        let z = s.table_z;
+        let t = arm::tasks::trace::trace_on(
+            s,
+            &pts,
+            z,
+            speed,
+            &arm::tasks::spec::Tracking::default(),
+            &from,
+        )
+        .map_err(err)?;
+        to_py(py, &t)
     }
 
     /// The measured configuration (4,) rad.

@@ -58,7 +58,7 @@ fn task_from<T: DeserializeOwned + serde::Serialize + Default>(
 /// A Python value of a task dict as JSON: dicts, lists, tuples and numpy arrays, numbers
 /// (numpy's too), strings, bools, None. A value that is no number, or a number that is
 /// not finite, is refused naming its field (`path`).
-fn json_of(v: &Bound<'_, PyAny>, path: &str) -> PyResult<serde_json::Value> {
+pub(crate) fn json_of(v: &Bound<'_, PyAny>, path: &str) -> PyResult<serde_json::Value> {
     use serde_json::Value;
     let field = |p: &str| {
         if p.is_empty() {

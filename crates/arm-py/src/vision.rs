@@ -26,7 +26,7 @@ create_exception!(
     "A vision step failed (OpenCV, calibration without a visible board)."
 );
 
-fn vis_err(e: arm_vision::Error, image_arg: &str) -> PyErr {
+pub(crate) fn vis_err(e: arm_vision::Error, image_arg: &str) -> PyErr {
     use arm_vision::Error as E;
     let msg = e.to_string();
     match e {
@@ -51,13 +51,13 @@ fn format_of(f: &str) -> PyResult<PixelFormat> {
 }
 
 /// A borrowed (H, W, 3) uint8 image.
-struct ImgArg<'py> {
+pub(crate) struct ImgArg<'py> {
     ro: numpy::PyReadonlyArray3<'py, u8>,
     h: usize,
     w: usize,
 }
 
-fn image_arg<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<ImgArg<'py>> {
+pub(crate) fn image_arg<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<ImgArg<'py>> {
     let arr = obj
         .cast::<PyArray3<u8>>()
         .map_err(|_| bad_arg(name, "expected a numpy uint8 array of shape (H, W, 3)"))?;
@@ -80,7 +80,7 @@ fn image_arg<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<ImgArg<'py>> 
 }
 
 impl ImgArg<'_> {
-    fn view(&self, format: PixelFormat, name: &str) -> PyResult<ImageView<'_>> {
+    pub(crate) fn view(&self, format: PixelFormat, name: &str) -> PyResult<ImageView<'_>> {
         let data = self
             .ro
             .as_slice()
@@ -131,7 +131,7 @@ fn params_of(params: &Bound<'_, PyAny>) -> PyResult<DetectorParams> {
     Ok(p)
 }
 
-fn intrinsics_of(d: Option<&Bound<'_, PyDict>>) -> PyResult<Intrinsics> {
+pub(crate) fn intrinsics_of(d: Option<&Bound<'_, PyDict>>) -> PyResult<Intrinsics> {
     let mut k = Intrinsics::c270();
     if let Some(d) = d {
         for (key, v) in d.iter() {
@@ -166,7 +166,7 @@ fn intrinsics_dict<'py>(py: Python<'py>, k: &Intrinsics) -> PyResult<Bound<'py, 
     Ok(d)
 }
 
-fn pose_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Pose> {
+pub(crate) fn pose_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Pose> {
     let (r, d) = transform_parts(obj, name)?;
     if (r.transpose() * r - Matrix3::identity()).abs().max() > 1e-6 {
         return Err(bad_arg(name, "the rotation block is not orthonormal"));

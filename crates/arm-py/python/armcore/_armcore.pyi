@@ -33,12 +33,15 @@ __all__ = [
     "calibrate",
     "camera_optical_pose",
     "camera_pose",
+    "camera_view",
     "circle_configurations",
     "circle_points",
     "colour_mask",
     "condition_number",
     "coriolis_matrix",
     "detect",
+    "find_line",
+    "find_rings",
     "forward_dynamics",
     "frames",
     "gravity_torques",
@@ -374,6 +377,25 @@ def colour_mask(
 def triangulate(
     pixels: _ArrayLike, cameras: _ArrayLike, *, intrinsics: Optional[dict[str, object]] = None
 ) -> dict[str, object]: ...
+def find_line(
+    image: _U8Image,
+    camera: _ArrayLike,
+    pen_m: float,
+    *,
+    table_z: float = 0.0,
+    intrinsics: Optional[dict[str, object]] = None,
+) -> _FloatArray: ...
+def find_rings(
+    image: _U8Image,
+    camera: _ArrayLike,
+    pen_m: float,
+    *,
+    table_z: float = 0.0,
+    intrinsics: Optional[dict[str, object]] = None,
+) -> list[dict[str, object]]: ...
+def camera_view(
+    xy: _ArrayLike, height: float = 0.15, *, table_z: float = 0.0, model: Optional[ArmModel] = None
+) -> tuple[_FloatArray, _FloatArray]: ...
 def back_project(
     pixels: _ArrayLike, camera: _ArrayLike, *, plane_z: float = 0.0, intrinsics: Optional[dict[str, object]] = None
 ) -> _FloatArray: ...
@@ -440,7 +462,10 @@ class Session:
         seed: int = 11,
         fast: bool = True,
         model: Optional[ArmModel] = None,
+        candies: int = 20,
     ) -> Session: ...
+    def draw(self, marks: list[dict[str, object]]) -> None: ...
+    def trace(self, points: _ArrayLike, speed: float = 0.02) -> dict[str, object]: ...
     def move_to(self, q: _ArrayLike) -> _FloatArray: ...
     def move_tip(self, point: _ArrayLike, pitch: float = 0.0) -> _FloatArray: ...
     def touch(self, table_xy: _ArrayLike) -> dict[str, object]: ...

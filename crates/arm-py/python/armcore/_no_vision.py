@@ -25,8 +25,11 @@ __all__ = [
     "back_project",
     "c270_intrinsics",
     "calibrate",
+    "camera_view",
     "colour_mask",
     "detect",
+    "find_line",
+    "find_rings",
     "project",
     "render_checkerboard",
     "render_scene",
@@ -51,8 +54,11 @@ def _stand_in(name: str) -> Callable[..., Any]:
 back_project = _stand_in("back_project")
 c270_intrinsics = _stand_in("c270_intrinsics")
 calibrate = _stand_in("calibrate")
+camera_view = _stand_in("camera_view")
 colour_mask = _stand_in("colour_mask")
 detect = _stand_in("detect")
+find_line = _stand_in("find_line")
+find_rings = _stand_in("find_rings")
 project = _stand_in("project")
 render_checkerboard = _stand_in("render_checkerboard")
 render_scene = _stand_in("render_scene")
