@@ -3,6 +3,7 @@
 mod app;
 mod hostile;
 mod kinematics;
+mod marks;
 mod real;
 mod soak;
 mod tasks;
