@@ -18,6 +18,10 @@ use arm_core::Pose;
 
 /// Diffuse reflectance (R, G, B) of the ink: a dark blue felt-tip pen.
 pub const INK_RGB: [f64; 3] = [0.10, 0.12, 0.28];
+/// Least darkening of the table that counts as ink, a share of the table's brightness: a
+/// pen on paper takes away well over half the light (this renderer's ink: 85 %), a
+/// shadow or a light gradient far less than a quarter over a few pen widths.
+pub const MIN_INK_CONTRAST: f64 = 0.25;
 /// Most points of one drawn line.
 pub const MAX_LINE_POINTS: usize = 10_000;
 
@@ -311,13 +315,17 @@ fn darkness(image: &Image, pen_px: f64) -> Result<(Mat, Mat)> {
     let mut d8 = Mat::default();
     clipped.convert_to(&mut d8, cvcore::CV_8U, 255.0, 0.0)?;
     let mut mask = Mat::default();
-    imgproc::threshold(
+    let t = imgproc::threshold(
         &d8,
         &mut mask,
         0.0,
         255.0,
         imgproc::THRESH_BINARY | imgproc::THRESH_OTSU,
     )?;
+    if t < 255.0 * MIN_INK_CONTRAST / 2.0 {
+        // Otsu split the table's noise: no ink in the image.
+        mask = Mat::zeros(d8.rows(), d8.cols(), cvcore::CV_8U)?.to_mat()?;
+    }
     Ok((clipped, mask))
 }
 

@@ -1,0 +1,46 @@
+"""Pen marks on the simulated table from Python: drawing them, finding them, named errors."""
+
+import numpy as np
+import pytest
+
+import armcore
+
+pytestmark = pytest.mark.skipif(not armcore.HAS_VISION, reason="armcore without its vision part")
+
+PEN = 0.0015
+
+
+def test_a_drawn_ring_is_found_at_its_centre() -> None:
+    q, cam = armcore.camera_view([0.145, 0.0], 0.15)
+    centre = armcore.back_project([683.0, 522.0], cam)[:2]
+    with armcore.Session.simulated(candies=0) as s:
+        s.draw([{"ring": {"centre_m": centre, "radius_m": 0.008, "width_m": PEN}}])
+        s.move_to(q)
+        rings = armcore.find_rings(s.look(), s.camera_pose(), PEN)
+    assert len(rings) == 1
+    assert np.linalg.norm(np.array(rings[0]["centre_m"]) - centre) < 2e-4
+    assert abs(rings[0]["radius_m"] - 0.008) < 2e-4
+
+
+def test_an_empty_table_has_no_line_and_no_rings() -> None:
+    q, _ = armcore.camera_view([0.145, 0.0], 0.15)
+    with armcore.Session.simulated(candies=0) as s:
+        s.move_to(q)
+        image, cam = s.look(), s.camera_pose()
+    assert armcore.find_rings(image, cam, PEN) == []
+    with pytest.raises(ValueError, match="no drawn line"):
+        armcore.find_line(image, cam, PEN)
+
+
+def test_bad_marks_and_arguments_are_named() -> None:
+    with armcore.Session.simulated(candies=0) as s:
+        with pytest.raises(ValueError, match="radius_m"):
+            s.draw([{"ring": {"centre_m": [0.1, 0.0], "radius_m": -1.0, "width_m": PEN}}])
+        with pytest.raises(ValueError, match="marks"):
+            s.draw([{"blob": {}}])
+        with pytest.raises(ValueError, match="speed"):
+            s.trace(np.zeros((3, 2)), speed=float("nan"))
+    with pytest.raises(ValueError, match="pen_m"):
+        armcore.find_line(np.zeros((4, 4, 3), np.uint8), np.eye(4), float("nan"))
+    with pytest.raises(ValueError, match="candies"):
+        armcore.Session.simulated(candies=1000)
