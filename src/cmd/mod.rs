@@ -16,9 +16,9 @@ pub mod ports;
 pub mod probe;
 pub mod recover;
 #[cfg(feature = "vision")]
-pub mod rings;
-#[cfg(feature = "vision")]
 pub mod report;
+#[cfg(feature = "vision")]
+pub mod rings;
 pub mod setup;
 #[cfg(feature = "vision")]
 pub mod trace;

@@ -116,10 +116,18 @@ impl RingsTask {
     /// The first invalid setting.
     pub fn check(&self) -> Result<()> {
         if !(1..=12).contains(&self.rings) {
-            bail!("rings (--rings): must be between 1 and 12, got {}", self.rings);
+            bail!(
+                "rings (--rings): must be between 1 and 12, got {}",
+                self.rings
+            );
         }
         in_range("pen_mm (--pen-mm)", self.pen_mm, 0.3, 5.0)?;
-        in_range("radius_mm", self.radius_mm[0], 2.0 * self.pen_mm.max(0.0), 40.0)?;
+        in_range(
+            "radius_mm",
+            self.radius_mm[0],
+            2.0 * self.pen_mm.max(0.0),
+            40.0,
+        )?;
         in_range("radius_mm", self.radius_mm[1], self.radius_mm[0], 40.0)?;
         in_range("view_mm", self.view_mm[0], -300.0, 300.0)?;
         in_range("view_mm", self.view_mm[1], -300.0, 300.0)?;
@@ -151,7 +159,10 @@ pub fn random_circles(
             break;
         }
         let px = Point2::new(rng.random_range(0.0..w), rng.random_range(0.0..h));
-        let Some(c) = pixels_to_plane(intr, camera, &[px], table_z)?.first().copied() else {
+        let Some(c) = pixels_to_plane(intr, camera, &[px], table_z)?
+            .first()
+            .copied()
+        else {
             continue;
         };
         let r = rng.random_range(radius[0]..=radius[1]);
@@ -350,9 +361,17 @@ mod tests {
         let pen = 0.0015;
         let px = width_px(&intr, &camera, 0.0, pen).unwrap();
         for seed in 0..3 {
-            let circles =
-                random_circles(seed, 4, [0.006, 0.015], 4.0 * pen, &intr, &camera, 0.0, 4.0 * px)
-                    .unwrap();
+            let circles = random_circles(
+                seed,
+                4,
+                [0.006, 0.015],
+                4.0 * pen,
+                &intr,
+                &camera,
+                0.0,
+                4.0 * px,
+            )
+            .unwrap();
             let mut sc = SceneConfig::new(seed, camera);
             sc.candies = Some(Vec::new());
             sc.marks = circles
@@ -372,7 +391,8 @@ mod tests {
                 assert!(d < 0.2e-3, "seed {seed}: centre {d} m off");
                 assert!((f.radius_m - c[2]).abs() < 0.2e-3, "seed {seed}: radius");
                 // The image ellipse's centre is near the projected circle centre.
-                let p = world_to_pixels(&intr, &camera, &[Point3::new(c[0], c[1], 0.0)]).unwrap()[0];
+                let p =
+                    world_to_pixels(&intr, &camera, &[Point3::new(c[0], c[1], 0.0)]).unwrap()[0];
                 assert!((p.x - f.ellipse_px[0]).hypot(p.y - f.ellipse_px[1]) < 2.0);
             }
         }
@@ -383,9 +403,27 @@ mod tests {
         let d = RingsTask::default;
         for (t, field) in [
             (RingsTask { rings: 0, ..d() }, "rings"),
-            (RingsTask { pen_mm: f64::NAN, ..d() }, "pen_mm"),
-            (RingsTask { radius_mm: [10.0, 5.0], ..d() }, "radius_mm"),
-            (RingsTask { camera_height_mm: 10.0, ..d() }, "camera_height_mm"),
+            (
+                RingsTask {
+                    pen_mm: f64::NAN,
+                    ..d()
+                },
+                "pen_mm",
+            ),
+            (
+                RingsTask {
+                    radius_mm: [10.0, 5.0],
+                    ..d()
+                },
+                "radius_mm",
+            ),
+            (
+                RingsTask {
+                    camera_height_mm: 10.0,
+                    ..d()
+                },
+                "camera_height_mm",
+            ),
         ] {
             let e = format!("{:#}", Task::validate(&t, &ArmModel::dtu()).unwrap_err());
             assert!(e.contains(field), "{e}");

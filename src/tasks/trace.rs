@@ -134,21 +134,14 @@ impl TraceTask {
         in_range("view_mm", self.view_mm[1], -300.0, 300.0)?;
         in_range("camera_height_mm", self.camera_height_mm, 80.0, 400.0)?;
         in_range("table_z", self.table_z, -1.0, 1.0)?;
-        in_range(
-            "tracking.lead_ms",
-            self.tracking.lead_ms,
-            0.0,
-            200.0,
-        )?;
-        in_range(
-            "tracking.gain_per_s",
-            self.tracking.gain_per_s,
-            0.0,
-            50.0,
-        )?;
+        in_range("tracking.lead_ms", self.tracking.lead_ms, 0.0, 200.0)?;
+        in_range("tracking.gain_per_s", self.tracking.gain_per_s, 0.0, 50.0)?;
         if let Some(l) = &self.line_mm {
             if !(2..=arm_vision::marks::MAX_LINE_POINTS).contains(&l.len()) {
-                return bad("line_mm", format!("takes 2 to 10000 points, got {}", l.len()));
+                return bad(
+                    "line_mm",
+                    format!("takes 2 to 10000 points, got {}", l.len()),
+                );
             }
             if l.iter().flatten().any(|v| !v.is_finite()) {
                 return bad("line_mm", "every coordinate must be a finite number (mm)");
@@ -231,7 +224,11 @@ pub fn random_line(
 fn at_length(pts: &[Point2<f64>], cum: &[f64], s: f64) -> Point2<f64> {
     let k = cum.partition_point(|&c| c < s).clamp(1, pts.len() - 1);
     let (a, b) = (cum[k - 1], cum[k]);
-    let f = if b > a { ((s - a) / (b - a)).clamp(0.0, 1.0) } else { 0.0 };
+    let f = if b > a {
+        ((s - a) / (b - a)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     pts[k - 1] + (pts[k] - pts[k - 1]) * f
 }
 
@@ -239,7 +236,9 @@ fn at_length(pts: &[Point2<f64>], cum: &[f64], s: f64) -> Point2<f64> {
 /// down over [`RAMP_S`] with a cosine; and the trace's duration.
 fn arc_length(t: f64, total: f64, speed: f64) -> (f64, f64) {
     let r = RAMP_S;
-    let ramp = |t: f64| speed / 2.0 * (t - r / std::f64::consts::PI * (std::f64::consts::PI * t / r).sin());
+    let ramp = |t: f64| {
+        speed / 2.0 * (t - r / std::f64::consts::PI * (std::f64::consts::PI * t / r).sin())
+    };
     let duration = total / speed + r;
     let s = if t < r {
         ramp(t)
@@ -282,7 +281,9 @@ pub fn plan_trace(
     let points: Vec<Point2<f64>> = (0..=n)
         .map(|k| at_length(pts, &cum, arc_length(k as f64 * dt, total, speed).0))
         .collect();
-    for deg in [-90.0f64, -85.0, -80.0, -75.0, -70.0, -65.0, -60.0, -55.0, -50.0, -45.0] {
+    for deg in [
+        -90.0f64, -85.0, -80.0, -75.0, -70.0, -65.0, -60.0, -55.0, -50.0, -45.0,
+    ] {
         let pitch = deg.to_radians();
         let mut q = *from;
         let mut qs = Vec::with_capacity(points.len());
@@ -305,7 +306,11 @@ pub fn plan_trace(
             .map(|k| {
                 let (a, b) = (qs[k.saturating_sub(1)], qs[(k + 1).min(m - 1)]);
                 let span = ((k + 1).min(m - 1) - k.saturating_sub(1)) as f64 * dt;
-                let qd = if span > 0.0 { (b - a) / span } else { Joints::zeros() };
+                let qd = if span > 0.0 {
+                    (b - a) / span
+                } else {
+                    Joints::zeros()
+                };
                 let qdd = if k > 0 && k + 1 < m {
                     (qs[k + 1] - qs[k] * 2.0 + qs[k - 1]) / (dt * dt)
                 } else {
@@ -369,7 +374,10 @@ pub fn trace_on(
         .iter()
         .flatten()
         .map(|m| {
-            let tip = forward(&model, &m.position).stylus(&model).translation.vector;
+            let tip = forward(&model, &m.position)
+                .stylus(&model)
+                .translation
+                .vector;
             [tip.x, tip.y, tip.z]
         })
         .collect();
@@ -435,7 +443,14 @@ impl Task for TraceTask {
             .map(|p| polyline_distance(&plan.line, [p.x, p.y]))
             .collect();
         let (found_max, found_rms) = max_rms(&d);
-        let t = trace_on(s, &found, self.table_z, self.speed_mm_s / 1000.0, &self.tracking, &view)?;
+        let t = trace_on(
+            s,
+            &found,
+            self.table_z,
+            self.speed_mm_s / 1000.0,
+            &self.tracking,
+            &view,
+        )?;
         let (pitch, path) = (t.pitch_rad, &t.path);
         let dist: Vec<f64> = t
             .tips_m
@@ -447,7 +462,8 @@ impl Task for TraceTask {
         }
         let (max_mm, rms_mm) = max_rms(&dist);
         let length = |p: &[Point2<f64>]| p.windows(2).map(|w| (w[1] - w[0]).norm()).sum::<f64>();
-        let line_pts: Vec<Point2<f64>> = plan.line.iter().map(|p| Point2::new(p[0], p[1])).collect();
+        let line_pts: Vec<Point2<f64>> =
+            plan.line.iter().map(|p| Point2::new(p[0], p[1])).collect();
         Ok(TraceReport {
             seed: self.seed,
             target: s.target_name(),
@@ -528,7 +544,10 @@ mod tests {
                 .map(|p| polyline_distance(&line, [p.x, p.y]))
                 .collect();
             let (max, rms) = max_rms(&d);
-            assert!(max < 0.3e-3 && rms < 0.1e-3, "seed {seed}: max {max} rms {rms}");
+            assert!(
+                max < 0.3e-3 && rms < 0.1e-3,
+                "seed {seed}: max {max} rms {rms}"
+            );
             // In order, end to end: consecutive points about a pen width apart, and the
             // ends near the line's ends.
             for w in found.windows(2) {
@@ -550,10 +569,34 @@ mod tests {
         let d = TraceTask::default;
         for (t, field) in [
             (TraceTask { pen_mm: 0.0, ..d() }, "pen_mm"),
-            (TraceTask { speed_mm_s: f64::NAN, ..d() }, "speed_mm_s"),
-            (TraceTask { length_mm: 1e4, ..d() }, "length_mm"),
-            (TraceTask { line_mm: Some(vec![[0.0, 0.0]]), ..d() }, "line_mm"),
-            (TraceTask { line_mm: Some(vec![[0.0, 0.0], [f64::INFINITY, 1.0]]), ..d() }, "line_mm"),
+            (
+                TraceTask {
+                    speed_mm_s: f64::NAN,
+                    ..d()
+                },
+                "speed_mm_s",
+            ),
+            (
+                TraceTask {
+                    length_mm: 1e4,
+                    ..d()
+                },
+                "length_mm",
+            ),
+            (
+                TraceTask {
+                    line_mm: Some(vec![[0.0, 0.0]]),
+                    ..d()
+                },
+                "line_mm",
+            ),
+            (
+                TraceTask {
+                    line_mm: Some(vec![[0.0, 0.0], [f64::INFINITY, 1.0]]),
+                    ..d()
+                },
+                "line_mm",
+            ),
         ] {
             let e = format!("{:#}", Task::validate(&t, &ArmModel::dtu()).unwrap_err());
             assert!(e.contains(field), "{e}");

@@ -11,7 +11,9 @@ fn recording(path: &std::path::Path) -> (BTreeMap<String, usize>, BTreeMap<Strin
     let bytes = std::fs::read(path).expect("recording readable");
     let mut topics = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).expect("MCAP") {
-        *topics.entry(m.expect("message").channel.topic.clone()).or_insert(0) += 1;
+        *topics
+            .entry(m.expect("message").channel.topic.clone())
+            .or_insert(0) += 1;
     }
     let mut metadata = BTreeMap::new();
     for r in mcap::read::LinearReader::new(&bytes).expect("MCAP") {
@@ -43,9 +45,16 @@ fn trace_follows_the_drawn_line_within_a_millimetre_and_records_it() {
     assert!(f("found_max_mm") < 0.15, "{r}");
     // The whole line is traced (its ends a pen width or so short), at 20 mm/s.
     assert!(f("path_length_mm") > f("line_length_mm") - 4.0, "{r}");
-    assert!(f("samples") >= (f("path_length_mm") / 20.0 * 100.0).floor(), "{r}");
+    assert!(
+        f("samples") >= (f("path_length_mm") / 20.0 * 100.0).floor(),
+        "{r}"
+    );
     let (topics, meta) = recording(&rec);
-    assert_eq!(meta.get("task").map(String::as_str), Some("trace"), "{meta:?}");
+    assert_eq!(
+        meta.get("task").map(String::as_str),
+        Some("trace"),
+        "{meta:?}"
+    );
     assert!(topics.get("/joint_commands").copied().unwrap_or(0) as f64 >= f("samples"));
 }
 
@@ -73,18 +82,28 @@ fn rings_touches_every_drawn_centre() {
         assert!(t["found_error_mm"].as_f64().unwrap() < 0.2, "{t}");
     }
     let (_, meta) = recording(&rec);
-    assert_eq!(meta.get("task").map(String::as_str), Some("rings"), "{meta:?}");
+    assert_eq!(
+        meta.get("task").map(String::as_str),
+        Some("rings"),
+        "{meta:?}"
+    );
 }
 
 #[test]
 fn bad_mark_settings_name_their_field() {
     for (args, field) in [
-        (vec!["trace", "--fast", "--pen-mm", "0"], "pen_mm (--pen-mm)"),
+        (
+            vec!["trace", "--fast", "--pen-mm", "0"],
+            "pen_mm (--pen-mm)",
+        ),
         (vec!["trace", "--fast", "--speed-mm-s", "NaN"], "speed_mm_s"),
         (vec!["trace", "--fast", "--length-mm", "900"], "length_mm"),
         (vec!["rings", "--fast", "--rings", "0"], "rings (--rings)"),
         (vec!["rings", "--fast", "--pen-mm", "4"], "radius_mm"),
-        (vec!["rings", "--fast", "--rings", "12"], "rings (--rings): only"),
+        (
+            vec!["rings", "--fast", "--rings", "12"],
+            "rings (--rings): only",
+        ),
     ] {
         let e = fails(&args);
         assert!(e.contains(field), "{args:?}: {e}");

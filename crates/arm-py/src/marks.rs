@@ -105,7 +105,10 @@ pub fn camera_view<'py>(
         .map_err(|e| ArmError::new_err(format!("{e:#}")))?;
     let mut out = [0.0; 16];
     pose_into(&pose, &mut out);
-    Ok((small_array(py, &[4], q.as_slice())?, small_array(py, &[4, 4], &out)?))
+    Ok((
+        small_array(py, &[4], q.as_slice())?,
+        small_array(py, &[4, 4], &out)?,
+    ))
 }
 
 /// Register the functions.

@@ -263,7 +263,12 @@ fn darkness(image: &Image, pen_px: f64) -> Result<(Mat, Mat)> {
         ));
     }
     let view = image.view()?;
-    let (w, h, ch, stride) = (view.width(), view.height(), view.format().channels(), view.stride());
+    let (w, h, ch, stride) = (
+        view.width(),
+        view.height(),
+        view.format().channels(),
+        view.stride(),
+    );
     let data = view.data();
     let mut gray = Vec::with_capacity(w * h);
     for y in 0..h {
@@ -271,13 +276,19 @@ fn darkness(image: &Image, pen_px: f64) -> Result<(Mat, Mat)> {
             let i = y * stride + x * ch;
             // ITU-R BT.601 luma of B G R.
             gray.push(if ch == 3 {
-                0.114 * f32::from(data[i]) + 0.587 * f32::from(data[i + 1]) + 0.299 * f32::from(data[i + 2])
+                0.114 * f32::from(data[i])
+                    + 0.587 * f32::from(data[i + 1])
+                    + 0.299 * f32::from(data[i + 2])
             } else {
                 f32::from(data[i])
             });
         }
     }
-    #[allow(clippy::cast_possible_truncation, clippy::cast_possible_wrap, reason = "image sizes < 2^31")]
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_possible_wrap,
+        reason = "image sizes < 2^31"
+    )]
     let g = Mat::from_slice(&gray)?.reshape(1, h as i32)?.try_clone()?;
     // Three pen widths: a closing must be wider than the stroke to erase it.
     #[allow(clippy::cast_possible_truncation, reason = "a few hundred px at most")]
@@ -651,9 +662,10 @@ pub fn find_rings(
                 .map(|p| p.xy())
                 .collect())
         };
-        let (Some((co, ro, eo)), Some((ci, ri, ei))) =
-            (fit_circle(&to_table(&outer)?), fit_circle(&to_table(&inner)?))
-        else {
+        let (Some((co, ro, eo)), Some((ci, ri, ei))) = (
+            fit_circle(&to_table(&outer)?),
+            fit_circle(&to_table(&inner)?),
+        ) else {
             continue;
         };
         let residual = eo.hypot(ei) / std::f64::consts::SQRT_2;
