@@ -136,8 +136,9 @@ impl RingsTask {
     }
 }
 
-/// `n` random circles (x y r, m) of radius in `radius` in the image of `camera`, each
-/// inside the image by `margin_px` and apart from the others by `gap` (m).
+/// `n` random circles (x y r, m) of radius in `radius` in the image of a camera `sight`
+/// (intrinsics, pose, table height m), each inside the image by `margin_px` and apart from
+/// the others by `gap` (m).
 ///
 /// # Errors
 /// Not all circles fit.
@@ -146,11 +147,10 @@ pub fn random_circles(
     n: usize,
     radius: [f64; 2],
     gap: f64,
-    intr: &Intrinsics,
-    camera: &Pose,
-    table_z: f64,
+    sight: (&Intrinsics, &Pose, f64),
     margin_px: f64,
 ) -> Result<Vec<[f64; 3]>> {
+    let (intr, camera, table_z) = sight;
     let mut rng = StdRng::seed_from_u64(seed);
     let (w, h) = (f64::from(intr.width), f64::from(intr.height));
     let mut out: Vec<[f64; 3]> = Vec::new();
@@ -225,9 +225,7 @@ impl Task for RingsTask {
             self.rings,
             [self.radius_mm[0] / 1000.0, self.radius_mm[1] / 1000.0],
             4.0 * pen,
-            &intr,
-            &camera,
-            self.table_z,
+            (&intr, &camera, self.table_z),
             4.0 * pen_px,
         )?;
         Ok(RingsPlan {
@@ -366,9 +364,7 @@ mod tests {
                 4,
                 [0.006, 0.015],
                 4.0 * pen,
-                &intr,
-                &camera,
-                0.0,
+                (&intr, &camera, 0.0),
                 4.0 * px,
             )
             .unwrap();
