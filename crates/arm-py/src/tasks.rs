@@ -367,10 +367,69 @@ pub fn model_file_text(model: Option<&Bound<'_, PyArmModel>>, name: Option<Strin
     write_model(&model_or_dtu(model), name.as_deref())
 }
 
+/// Validate `task` (a dict or a TOML file's path, as `task_from` reads it) as a `T`, then
+/// run it with `runner`; its output as Python objects.
+fn run_named<'py, T>(
+    py: Python<'py>,
+    task: Option<&Bound<'py, PyAny>>,
+    runner: &Runner,
+) -> PyResult<Bound<'py, PyAny>>
+where
+    T: arm::session::Task + Sync,
+    T::Output: Send,
+{
+    let t = task_from::<T>(task)?;
+    arm::session::Task::validate(&t, &runner.model).map_err(bad_task)?;
+    let r = runner.run(py, |m, spec, out| arm::session::run_task(m, &t, spec, out))?;
+    to_py(py, &r)
+}
+
+/// The tasks [`run_task`] runs by name (one line each: the Python list of tasks).
+const TASKS: &str = "move, circle, trace, rings";
+
+/// Run the task `name` (one of "move", "circle", "trace", "rings") as its `arm-cli`
+/// command runs it, on the simulated arm (or the arm on `port`) on the simulator's virtual
+/// clock, recording to the MCAP file `record` when given. `task` is a dict of the task's
+/// settings (the fields of its TOML file) or a TOML file's path; the default is the
+/// task's. Returns the task's report as a dict (the fields of `arm-cli NAME --json`).
+#[pyfunction]
+#[pyo3(signature = (name, *, task=None, record=None, port=None, calibration=None, protocol=1, model=None))]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "keyword arguments of the Python API"
+)]
+pub fn run_task<'py>(
+    py: Python<'py>,
+    name: &str,
+    task: Option<&Bound<'py, PyAny>>,
+    record: Option<String>,
+    port: Option<String>,
+    calibration: Option<String>,
+    protocol: u8,
+    model: Option<&Bound<'py, PyArmModel>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let cmd = format!("armcore.run_task({name:?})");
+    let runner = Runner::new(model, record, port, calibration, protocol, &cmd)?;
+    match name {
+        "move" => run_named::<arm::tasks::spec::MoveTask>(py, task, &runner),
+        "circle" => run_named::<CircleTask>(py, task, &runner),
+        #[cfg(feature = "vision")]
+        "trace" => run_named::<arm::tasks::trace::TraceTask>(py, task, &runner),
+        #[cfg(feature = "vision")]
+        "rings" => run_named::<arm::tasks::rings::RingsTask>(py, task, &runner),
+        _ => Err(bad_arg(
+            "name",
+            format!(
+                "{name:?} is no task; use one of {TASKS} (trace and rings need the vision part)"
+            ),
+        )),
+    }
+}
+
 /// Register the functions.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     add_types!(m, ModelFileError);
-    add_functions!(m, run_circle, load_model_file, model_file_text);
+    add_functions!(m, run_circle, run_task, load_model_file, model_file_text);
     #[cfg(feature = "vision")]
     m.add_function(wrap_pyfunction!(run_probe, m)?)?;
     Ok(())

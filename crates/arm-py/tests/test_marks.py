@@ -44,3 +44,15 @@ def test_bad_marks_and_arguments_are_named() -> None:
         armcore.find_line(np.zeros((4, 4, 3), np.uint8), np.eye(4), float("nan"))
     with pytest.raises(ValueError, match="candies"):
         armcore.Session.simulated(candies=1000)
+
+
+def test_run_task_runs_the_camera_tasks_as_the_command_line_does() -> None:
+    t = armcore.run_task("trace", task={"seed": 4})
+    assert t["seed"] == 4 and t["max_mm"] < 1.5 and t["found_max_mm"] < 0.15
+    r = armcore.run_task("rings", task={"seed": 4, "rings": 4})
+    assert r["rings"] == 4 and len(r["touches"]) == 4 and r["missed"] == 0
+    assert r["max_error_mm"] < 1.5
+    with pytest.raises(ValueError, match="pen_mm"):
+        armcore.run_task("trace", task={"pen_mm": 0.0})
+    with pytest.raises(ValueError, match="name"):
+        armcore.run_task("juggle")

@@ -71,6 +71,7 @@ __all__ = [
     "rnea",
     "run_circle",
     "run_probe",
+    "run_task",
     "singular_values",
     "static_torques",
     "static_torques_tip_force",
@@ -428,6 +429,16 @@ def calibrate(
 # ---- the tasks and model files
 class ModelFileError(ArmError): ...
 
+def run_task(
+    name: str,
+    *,
+    task: Union[dict[str, object], str, os.PathLike[str], None] = None,
+    record: Optional[str] = None,
+    port: Optional[str] = None,
+    calibration: Optional[str] = None,
+    protocol: int = 1,
+    model: Optional[ArmModel] = None,
+) -> dict[str, object]: ...
 def run_circle(
     *,
     task: Union[dict[str, object], str, os.PathLike[str], None] = None,
