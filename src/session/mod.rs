@@ -476,7 +476,8 @@ impl Session {
     }
 
     /// The camera's image at the present pose: rendered from the session's scene on the
-    /// simulated arm (a real camera is not wired into sessions yet).
+    /// simulated arm (a real camera is not wired into sessions yet); recorded and served
+    /// live when the session records or serves.
     ///
     /// # Errors
     /// A real arm; a scene that cannot be rendered.
@@ -492,9 +493,18 @@ impl Session {
         sc.table_z = self.table_z;
         sc.candies = Some(self.scene.clone());
         sc.marks.clone_from(&self.marks);
-        Ok(arm_vision::scene::render_scene(&sc)
+        let image = arm_vision::scene::render_scene(&sc)
             .context("cannot render the camera image")?
-            .image)
+            .image;
+        // Recorded (and shown live) at the task's time, as the probe records its views.
+        if let (Some(rec), Some(st)) = (self.recorder.as_mut(), self.state) {
+            let stamp = st.start_ns + (st.t.max(0.0) * 1e9).round() as u64;
+            let rgb = crate::tasks::probe::bgr_to_rgb(&image);
+            let jpeg = crate::tasks::probe::jpeg(&rgb, image.width, image.height)?;
+            rec.record_image(stamp, "jpeg", jpeg)
+                .context("cannot record the camera image")?;
+        }
+        Ok(image)
     }
 
     /// End the run: close the recording, then (after any motion) send the arm to its rest

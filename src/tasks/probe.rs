@@ -515,7 +515,8 @@ struct Seen<'b> {
     world: Vec<Point3<f64>>,
 }
 
-fn bgr_to_rgb(img: &Image) -> Vec<u8> {
+/// The image's pixels as RGB bytes.
+pub(crate) fn bgr_to_rgb(img: &Image) -> Vec<u8> {
     let mut out = Vec::with_capacity(img.width * img.height * 3);
     match img.format {
         PixelFormat::Bgr => {
@@ -532,7 +533,8 @@ fn bgr_to_rgb(img: &Image) -> Vec<u8> {
     out
 }
 
-fn jpeg(rgb: &[u8], width: usize, height: usize) -> Result<Vec<u8>> {
+/// RGB bytes as a JPEG file.
+pub(crate) fn jpeg(rgb: &[u8], width: usize, height: usize) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 85);
     enc.encode(
