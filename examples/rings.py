@@ -16,7 +16,8 @@ SEED = int(sys.argv[1]) if len(sys.argv) > 1 else 1
 PEN = 0.0015  # pen width, m
 
 q_view, cam = armcore.camera_view([0.145, 0.0], 0.15)
-centre = armcore.back_project([683.0, 522.0], cam)[:2]
+k = armcore.c270_intrinsics()  # the principal point: the table point under the camera's axis
+centre = armcore.back_project([k["cx"], k["cy"]], cam)[:2]
 rng = np.random.default_rng(SEED)
 angles = rng.uniform(0, 2 * np.pi) + np.array([0, 2, 4]) * np.pi / 3
 circles = [(centre + 0.018 * np.array([np.cos(a), np.sin(a)]), rng.uniform(0.005, 0.008)) for a in angles]

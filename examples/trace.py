@@ -21,7 +21,8 @@ s = np.linspace(-0.5, 0.5, 200)
 u = rng.uniform(0, 2 * np.pi)
 amp, waves = rng.uniform(0.08, 0.2), rng.uniform(0.5, 1.5)
 # A chord of 50 mm about the table point under the camera's principal point.
-centre = armcore.back_project([683.0, 522.0], cam)[:2]
+k = armcore.c270_intrinsics()  # the principal point: the table point under the camera's axis
+centre = armcore.back_project([k["cx"], k["cy"]], cam)[:2]
 along = np.c_[s, amp * np.sin(2 * np.pi * waves * s)] * 0.05
 rot = np.array([[np.cos(u), -np.sin(u)], [np.sin(u), np.cos(u)]])
 line = centre + along @ rot.T

@@ -12,7 +12,8 @@ PEN = 0.0015
 
 def test_a_drawn_ring_is_found_at_its_centre() -> None:
     q, cam = armcore.camera_view([0.145, 0.0], 0.15)
-    centre = armcore.back_project([683.0, 522.0], cam)[:2]
+    k = armcore.c270_intrinsics()
+    centre = armcore.back_project([k["cx"], k["cy"]], cam)[:2]
     with armcore.Session.simulated(candies=0) as s:
         s.draw([{"ring": {"centre_m": centre, "radius_m": 0.008, "width_m": PEN}}])
         s.move_to(q)
