@@ -214,7 +214,7 @@ impl Task for RingsTask {
             self.camera_height_mm / 1000.0,
             self.table_z,
         )
-        .context("view_mm, camera_height_mm")?;
+        .context("view_mm, camera_height_mm, table_z")?;
         let intr = Intrinsics::c270();
         let pen = self.pen_mm / 1000.0;
         let pen_px = width_px(&intr, &camera, self.table_z, pen)?;

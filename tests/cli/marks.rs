@@ -57,7 +57,11 @@ fn trace_follows_the_drawn_line_within_a_millimetre_and_records_it() {
     );
     assert!(topics.get("/joint_commands").copied().unwrap_or(0) as f64 >= f("samples"));
     // The camera's one look is recorded with the motion.
-    assert_eq!(topics.get("/camera/image/compressed"), Some(&1), "{topics:?}");
+    assert_eq!(
+        topics.get("/camera/image/compressed"),
+        Some(&1),
+        "{topics:?}"
+    );
 }
 
 #[test]
