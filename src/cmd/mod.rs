@@ -17,7 +17,11 @@ pub mod probe;
 pub mod recover;
 #[cfg(feature = "vision")]
 pub mod report;
+#[cfg(feature = "vision")]
+pub mod rings;
 pub mod setup;
+#[cfg(feature = "vision")]
+pub mod trace;
 pub mod urdf;
 
 /// An error and its causes on one line, `a: b: c`, leaving out a cause whose text the

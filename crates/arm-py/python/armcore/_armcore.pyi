@@ -33,12 +33,15 @@ __all__ = [
     "calibrate",
     "camera_optical_pose",
     "camera_pose",
+    "camera_view",
     "circle_configurations",
     "circle_points",
     "colour_mask",
     "condition_number",
     "coriolis_matrix",
     "detect",
+    "find_line",
+    "find_rings",
     "forward_dynamics",
     "frames",
     "gravity_torques",
@@ -68,6 +71,7 @@ __all__ = [
     "rnea",
     "run_circle",
     "run_probe",
+    "run_task",
     "singular_values",
     "static_torques",
     "static_torques_tip_force",
@@ -374,6 +378,25 @@ def colour_mask(
 def triangulate(
     pixels: _ArrayLike, cameras: _ArrayLike, *, intrinsics: Optional[dict[str, object]] = None
 ) -> dict[str, object]: ...
+def find_line(
+    image: _U8Image,
+    camera: _ArrayLike,
+    pen_m: float,
+    *,
+    table_z: float = 0.0,
+    intrinsics: Optional[dict[str, object]] = None,
+) -> _FloatArray: ...
+def find_rings(
+    image: _U8Image,
+    camera: _ArrayLike,
+    pen_m: float,
+    *,
+    table_z: float = 0.0,
+    intrinsics: Optional[dict[str, object]] = None,
+) -> list[dict[str, object]]: ...
+def camera_view(
+    xy: _ArrayLike, height: float = 0.15, *, table_z: float = 0.0, model: Optional[ArmModel] = None
+) -> tuple[_FloatArray, _FloatArray]: ...
 def back_project(
     pixels: _ArrayLike, camera: _ArrayLike, *, plane_z: float = 0.0, intrinsics: Optional[dict[str, object]] = None
 ) -> _FloatArray: ...
@@ -406,6 +429,16 @@ def calibrate(
 # ---- the tasks and model files
 class ModelFileError(ArmError): ...
 
+def run_task(
+    name: str,
+    *,
+    task: Union[dict[str, object], str, os.PathLike[str], None] = None,
+    record: Optional[str] = None,
+    port: Optional[str] = None,
+    calibration: Optional[str] = None,
+    protocol: int = 1,
+    model: Optional[ArmModel] = None,
+) -> dict[str, object]: ...
 def run_circle(
     *,
     task: Union[dict[str, object], str, os.PathLike[str], None] = None,
@@ -440,7 +473,10 @@ class Session:
         seed: int = 11,
         fast: bool = True,
         model: Optional[ArmModel] = None,
+        candies: int = 20,
     ) -> Session: ...
+    def draw(self, marks: list[dict[str, object]]) -> None: ...
+    def trace(self, points: _ArrayLike, speed: float = 0.02) -> dict[str, object]: ...
     def move_to(self, q: _ArrayLike) -> _FloatArray: ...
     def move_tip(self, point: _ArrayLike, pitch: float = 0.0) -> _FloatArray: ...
     def touch(self, table_xy: _ArrayLike) -> dict[str, object]: ...
