@@ -47,6 +47,11 @@ enum Command {
     /// Measure the arm's calibration (`calibrate joints`).
     Calibrate(arm::cmd::hw::CalibrateArgs),
     /// Rewrite a recording whose writer was killed as a complete MCAP file.
+    ///
+    /// Exit status: 0 when everything was kept (a complete file, or a killed run's file up to
+    /// its unfinished last chunk); 3 when damage lost more (damaged records left out, or the
+    /// reading stopped at damage before the file's end): what could be saved is written all
+    /// the same; 1 when nothing was written.
     Recover(arm::cmd::recover::RecoverArgs),
     /// Set up servos one at a time (ID, baud rate, return delay, limits) from the profile.
     Setup(arm::cmd::setup::SetupArgs),
@@ -68,7 +73,10 @@ fn main() -> ExitCode {
         Command::Scan(a) => arm::cmd::hw::scan(&a),
         Command::Sim(a) => arm::cmd::hw::sim(&a),
         Command::Calibrate(a) => arm::cmd::hw::calibrate(&a),
-        Command::Recover(a) => arm::cmd::recover::run(&a),
+        Command::Recover(a) => match arm::cmd::recover::run(&a) {
+            Ok(true) => return ExitCode::from(arm::cmd::recover::DAMAGED_EXIT),
+            r => r.map(drop),
+        },
         Command::Setup(a) => arm::cmd::setup::run(&a),
         Command::Doctor(a) => arm::cmd::doctor::run(&a),
         Command::ClearAlarms(a) => arm::cmd::doctor::recover(&a),

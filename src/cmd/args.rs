@@ -62,9 +62,14 @@ pub struct SessionArgs {
     /// Run the simulation on its virtual clock as fast as the CPU allows (no progress).
     #[arg(long)]
     pub fast: bool,
-    /// Record the run as MCAP (ROS 2 profile) into this file.
+    /// Record the run as MCAP (ROS 2 profile) into this file. An existing file is refused
+    /// unless --force. The run writes FILE.mcap.partial and renames it at its end (Ctrl-C
+    /// included); a run that is killed leaves FILE.mcap.partial for `arm-cli recover`.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Replace --record's file if it exists.
+    #[arg(long, requires = "record")]
+    pub force: bool,
     /// Where to run: the simulated arm by default.
     #[command(flatten)]
     pub target: TargetArgs,
@@ -80,6 +85,7 @@ impl SessionArgs {
         Outputs {
             fast: self.fast,
             record: self.record.clone(),
+            force: self.force,
             plots,
             command_line: command_line(),
             live: self.live.live.clone(),

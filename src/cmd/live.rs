@@ -54,7 +54,7 @@ pub fn recorder(
     info: &RunInfo,
     start_ns: u64,
 ) -> Result<Option<Recorder>> {
-    live::recorder(record, live.live.as_deref(), model, info, start_ns)
+    live::recorder(record, false, live.live.as_deref(), model, info, start_ns)
 }
 
 /// For `sim serve --live`: a watcher of the simulated bus that shows what the servos measure

@@ -7,7 +7,16 @@ use clap::Args;
 
 use crate::record::recover::{Recovery, recover};
 
+/// The exit status of `arm-cli recover` when the recording was damaged beyond a killed
+/// writer's unfinished end (records left out, or reading stopped at damage before the end):
+/// what could be salvaged is written all the same, and scripts can tell.
+pub const DAMAGED_EXIT: u8 = 3;
+
 /// Arguments of `arm-cli recover`.
+///
+/// Exit status: 0 when everything was kept (a complete file, or a killed writer's file up to
+/// its unfinished end); 3 when damage lost more (records left out, reading stopped early):
+/// the salvage is written all the same; 1 when nothing was written.
 #[derive(Args, Debug)]
 pub struct RecoverArgs {
     /// The damaged recording (MCAP).
@@ -63,8 +72,12 @@ pub fn summary_text(input: &str, output: &str, rec: &Recovery) -> String {
     text
 }
 
-/// Run `arm-cli recover`.
-pub fn run(args: &RecoverArgs) -> Result<()> {
+/// Run `arm-cli recover`; whether the recording had damage that lost more than a killed
+/// writer's unfinished end ([`Recovery::lost_data`], exit status [`DAMAGED_EXIT`]).
+///
+/// # Errors
+/// An input that cannot be read or is no MCAP, an output that cannot be written or exists.
+pub fn run(args: &RecoverArgs) -> Result<bool> {
     let rec = recover(&args.input, &args.out, args.force)?;
     print!(
         "{}",
@@ -74,5 +87,12 @@ pub fn run(args: &RecoverArgs) -> Result<()> {
             &rec
         )
     );
-    Ok(())
+    if rec.lost_data() {
+        eprintln!(
+            "arm-cli: {} was damaged: what could be saved is in {}; exit status {DAMAGED_EXIT}",
+            args.input.display(),
+            args.out.display()
+        );
+    }
+    Ok(rec.lost_data())
 }

@@ -40,6 +40,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
     let out = Outputs {
         fast: true,
         record: None,
+        force: false,
         plots: Some(args.out.join("figures")),
         command_line: "arm-cli report".to_owned(),
         live: None,

@@ -15,6 +15,7 @@ use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{ChannelBuilder, ChannelId, Context, PartialMetadata, RawChannel, Schema};
 
 use super::Frame;
+use super::http;
 
 /// The last message of each latched channel.
 type Latched = Arc<Mutex<HashMap<ChannelId, (Arc<RawChannel>, Arc<[u8]>, u64)>>>;
@@ -139,24 +140,48 @@ pub const MAX_WS_CLIENTS: usize = 16;
 const WRITE_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Accept clients on `public` and relay each to the server at `inner`, at most
-/// [`MAX_WS_CLIENTS`] at once.
+/// [`MAX_WS_CLIENTS`] at once. A client takes a place only once its whole handshake has
+/// come, within the page's head deadline: clients that trickle their handshake in
+/// (slowloris) wait among at most `MAX_PENDING` others and are dropped at the deadline,
+/// never holding a place.
 fn relay(public: &TcpListener, inner: SocketAddr) {
     let open = Arc::new(AtomicUsize::new(0));
+    let pending = Arc::new(AtomicUsize::new(0));
     for client in public.incoming().flatten() {
-        if open.fetch_add(1, Ordering::SeqCst) >= MAX_WS_CLIENTS {
-            open.fetch_sub(1, Ordering::SeqCst);
-            let _ = busy(client);
+        if pending.fetch_add(1, Ordering::SeqCst) >= http::MAX_PENDING {
+            pending.fetch_sub(1, Ordering::SeqCst);
             continue;
         }
-        let done = open.clone();
+        let (open, waiting) = (open.clone(), pending.clone());
         let spawned = std::thread::Builder::new()
             .name("live-ws-conn".to_owned())
             .spawn(move || {
-                let _ = relay_one(client, inner);
-                done.fetch_sub(1, Ordering::SeqCst);
+                let head = http::read_raw_head(&client);
+                waiting.fetch_sub(1, Ordering::SeqCst);
+                let _ = match head {
+                    Ok(http::RawHead::Whole(bytes, _)) => {
+                        if open.fetch_add(1, Ordering::SeqCst) >= MAX_WS_CLIENTS {
+                            open.fetch_sub(1, Ordering::SeqCst);
+                            busy(client)
+                        } else {
+                            let r = relay_one(client, inner, &bytes);
+                            open.fetch_sub(1, Ordering::SeqCst);
+                            r
+                        }
+                    }
+                    Ok(http::RawHead::TooLarge) => http::refuse(
+                        client,
+                        "431 Request Header Fields Too Large",
+                        b"request head over 16 KB",
+                    ),
+                    Ok(http::RawHead::Late) => {
+                        http::refuse(client, "408 Request Timeout", b"handshake too slow")
+                    }
+                    Ok(http::RawHead::Closed) | Err(_) => Ok(()),
+                };
             });
         if spawned.is_err() {
-            open.fetch_sub(1, Ordering::SeqCst);
+            pending.fetch_sub(1, Ordering::SeqCst);
         }
     }
 }
@@ -169,8 +194,13 @@ fn busy(mut client: TcpStream) -> std::io::Result<()> {
     client.shutdown(Shutdown::Write)
 }
 
-fn relay_one(client: TcpStream, inner: SocketAddr) -> std::io::Result<()> {
-    let server = TcpStream::connect(inner)?;
+/// Relay `client`, whose first bytes `head` (its handshake) were read already, to the server
+/// at `inner`.
+fn relay_one(client: TcpStream, inner: SocketAddr, head: &[u8]) -> std::io::Result<()> {
+    let mut server = TcpStream::connect(inner)?;
+    server.write_all(head)?;
+    // The head's deadline is over: a client that sends nothing more is not dropped for it.
+    client.set_read_timeout(None)?;
     client.set_nodelay(true)?;
     server.set_nodelay(true)?;
     client.set_write_timeout(Some(WRITE_TIMEOUT))?;

@@ -21,7 +21,7 @@ const MAX_CONNECTIONS: usize = 64;
 /// Connections still sending their request head, at most; more are closed at once. Far
 /// more than MAX_CONNECTIONS, so that clients that never finish their head (slowloris) do
 /// not take the places of those that do.
-const MAX_PENDING: usize = 512;
+pub(crate) const MAX_PENDING: usize = 512;
 /// A request head larger than this gets 431.
 const MAX_HEAD: usize = 16 * 1024;
 /// The whole request head must arrive within this, however slowly it trickles in.
@@ -123,8 +123,22 @@ enum Head {
     Closed,
 }
 
-/// Read a request head, at most [`MAX_HEAD`] bytes within [`HEAD_DEADLINE`] in all.
-fn read_head(stream: &TcpStream) -> std::io::Result<Head> {
+/// A request head as read off the wire, before it is parsed.
+pub(crate) enum RawHead {
+    /// Every byte read (the head and whatever came after it in the same reads), and where
+    /// the head ends.
+    Whole(Vec<u8>, usize),
+    /// Over [`MAX_HEAD`] bytes.
+    TooLarge,
+    /// Not complete within [`HEAD_DEADLINE`].
+    Late,
+    /// The client went away first.
+    Closed,
+}
+
+/// Read a request head, at most [`MAX_HEAD`] bytes within [`HEAD_DEADLINE`] in all (a
+/// deadline on the whole head, however slowly it trickles in, not on each byte).
+pub(crate) fn read_raw_head(stream: &TcpStream) -> std::io::Result<RawHead> {
     let deadline = Instant::now() + HEAD_DEADLINE;
     let mut head = Vec::with_capacity(1024);
     let mut chunk = [0u8; 2048];
@@ -132,31 +146,24 @@ fn read_head(stream: &TcpStream) -> std::io::Result<Head> {
         let end = head
             .windows(4)
             .position(|w| w == b"\r\n\r\n")
-            .or_else(|| head.windows(2).position(|w| w == b"\n\n"));
+            .map(|k| k + 4)
+            .or_else(|| head.windows(2).position(|w| w == b"\n\n").map(|k| k + 2));
         if let Some(end) = end {
-            let first = String::from_utf8_lossy(&head[..end]);
-            let first = first.lines().next().unwrap_or("");
-            let mut parts = first.split_whitespace();
-            return Ok(match (parts.next(), parts.next()) {
-                (Some("GET"), Some(path)) => {
-                    Head::Get(path.split('?').next().unwrap_or("/").to_owned())
-                }
-                _ => Head::NotGet,
-            });
+            return Ok(RawHead::Whole(head, end));
         }
         if head.len() > MAX_HEAD {
-            return Ok(Head::TooLarge);
+            return Ok(RawHead::TooLarge);
         }
         let left = deadline.saturating_duration_since(Instant::now());
         if left.is_zero() {
-            return Ok(Head::Late);
+            return Ok(RawHead::Late);
         }
         stream.set_read_timeout(Some(left))?;
         match (&*stream).read(&mut chunk) {
-            Ok(0) => return Ok(Head::Closed),
+            Ok(0) => return Ok(RawHead::Closed),
             Ok(n) => head.extend_from_slice(&chunk[..n]),
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
-                return Ok(Head::Late);
+                return Ok(RawHead::Late);
             }
             Err(e) if e.kind() == ErrorKind::Interrupted => {}
             Err(e) => return Err(e),
@@ -164,10 +171,30 @@ fn read_head(stream: &TcpStream) -> std::io::Result<Head> {
     }
 }
 
+/// Read and parse a request head ([`read_raw_head`]).
+fn read_head(stream: &TcpStream) -> std::io::Result<Head> {
+    Ok(match read_raw_head(stream)? {
+        RawHead::Whole(head, end) => {
+            let first = String::from_utf8_lossy(&head[..end]);
+            let first = first.lines().next().unwrap_or("");
+            let mut parts = first.split_whitespace();
+            match (parts.next(), parts.next()) {
+                (Some("GET"), Some(path)) => {
+                    Head::Get(path.split('?').next().unwrap_or("/").to_owned())
+                }
+                _ => Head::NotGet,
+            }
+        }
+        RawHead::TooLarge => Head::TooLarge,
+        RawHead::Late => Head::Late,
+        RawHead::Closed => Head::Closed,
+    })
+}
+
 /// Answer a request whose head was not read whole, then take (and drop) what the client
 /// still sends for a moment, so that closing does not reset the connection before the
 /// client has read the answer.
-fn refuse(s: TcpStream, status: &str, body: &[u8]) -> std::io::Result<()> {
+pub(crate) fn refuse(s: TcpStream, status: &str, body: &[u8]) -> std::io::Result<()> {
     let reader = s.try_clone()?;
     respond(s, status, "text/plain", body)?;
     reader.shutdown(std::net::Shutdown::Write)?;
@@ -188,7 +215,7 @@ fn refuse(s: TcpStream, status: &str, body: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
-fn respond(mut s: TcpStream, status: &str, kind: &str, body: &[u8]) -> std::io::Result<()> {
+pub(crate) fn respond(mut s: TcpStream, status: &str, kind: &str, body: &[u8]) -> std::io::Result<()> {
     write!(
         s,
         "HTTP/1.1 {status}\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n",

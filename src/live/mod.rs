@@ -212,6 +212,7 @@ fn hub(rx: &Receiver<Frame>, model: &ArmModel, pages: &Pages, fox: &foxglove::Fo
 /// The file cannot be created; the live address is bad or taken.
 pub fn recorder(
     record: Option<&std::path::Path>,
+    replace: bool,
     live: Option<&str>,
     model: &arm_core::ArmModel,
     info: &crate::record::RunInfo,
@@ -231,8 +232,8 @@ pub fn recorder(
     if record.is_none() && tap.is_none() {
         return Ok(None);
     }
-    Ok(Some(crate::record::Recorder::open(
-        record, tap, model, info, start_ns,
+    Ok(Some(crate::record::Recorder::open_run(
+        record, replace, tap, model, info, start_ns,
     )?))
 }
 

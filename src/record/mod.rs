@@ -128,6 +128,34 @@ pub enum RecordError {
         /// Why.
         source: std::io::Error,
     },
+    /// The run's recording would replace a file that is there.
+    #[error(
+        "{0} exists; choose another --record file, or pass --force (Python: overwrite=True) to replace it"
+    )]
+    Exists(PathBuf),
+    /// A killed run's recording is still beside the file (never replaced: it may be all that is
+    /// left of that run).
+    #[error(
+        "{partial} is left from a run that was killed while recording {path}: recover it (`arm-cli recover {partial} --out FIXED.mcap`) or remove it, then run again"
+    )]
+    Leftover {
+        /// The file the run was asked to record.
+        path: PathBuf,
+        /// The half-written recording beside it.
+        partial: PathBuf,
+    },
+    /// The finished recording could not be given its name.
+    #[error(
+        "cannot name the recording {path}: {source}; the whole recording is kept as {partial}"
+    )]
+    Publish {
+        /// The file the run was asked to record.
+        path: PathBuf,
+        /// Where the finished recording is.
+        partial: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
     /// Writing the MCAP failed (disk full, ...).
     #[error("cannot write recording {path}: {source}")]
     Mcap {
@@ -258,6 +286,42 @@ pub struct Recorder {
     last_flush: Instant,
     last_flush_stamp_ns: u64,
     summary: RecordSummary,
+    /// The name the recording gets when it is finished (and whether a file there may be
+    /// replaced); until then it is written under [`partial_path`].
+    final_path: Option<(PathBuf, bool)>,
+}
+
+/// Where a run recording `path` is written until it is finished: `path` with `.partial`
+/// added, in the same folder (so the rename at the end is atomic). A run that is killed
+/// (power cut, `kill -9`) leaves its recording there, never a half file under `path`.
+#[must_use]
+pub fn partial_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_owned();
+    name.push(".partial");
+    path.with_file_name(name)
+}
+
+/// Check that a run may record into `path`: nothing is there unless `replace`, and no killed
+/// run's recording ([`partial_path`]) is beside it.
+///
+/// # Errors
+/// [`RecordError::Exists`], [`RecordError::Leftover`], or a folder at `path`.
+pub fn check_run_path(path: &Path, replace: bool) -> Result<(), RecordError> {
+    let partial = partial_path(path);
+    if partial.symlink_metadata().is_ok() {
+        return Err(RecordError::Leftover {
+            path: path.to_owned(),
+            partial,
+        });
+    }
+    match path.symlink_metadata() {
+        Ok(m) if m.is_dir() => Err(RecordError::Create {
+            path: path.to_owned(),
+            source: std::io::Error::other("it is a folder; name a file"),
+        }),
+        Ok(_) if !replace => Err(RecordError::Exists(path.to_owned())),
+        _ => Ok(()),
+    }
 }
 
 impl Recorder {
@@ -272,6 +336,31 @@ impl Recorder {
         Self::open(Some(path), None, model, info, start_ns)
     }
 
+    /// A run's recorder: writes [`partial_path`]`(path)` (a new file) when `path` is given and
+    /// feeds `live` when given; [`Recorder::finish`] renames the finished recording to `path`.
+    /// An existing `path` is refused unless `replace` ([`check_run_path`]).
+    ///
+    /// # Errors
+    /// As [`check_run_path`] and [`Recorder::open`].
+    pub fn open_run(
+        path: Option<&Path>,
+        replace: bool,
+        live: Option<LiveTap>,
+        model: &ArmModel,
+        info: &RunInfo,
+        start_ns: u64,
+    ) -> Result<Self, RecordError> {
+        let Some(path) = path else {
+            return Self::open(None, live, model, info, start_ns);
+        };
+        check_run_path(path, replace)?;
+        let partial = partial_path(path);
+        let writer = Self::writer(&partial, true)?;
+        let mut rec = Self::start(Some(writer), &partial, live, model, info, start_ns)?;
+        rec.final_path = Some((path.to_owned(), replace));
+        Ok(rec)
+    }
+
     /// A recorder writing `path` (when given) and feeding `live` (when given): what
     /// [`Recorder::create`] writes, sent to both.
     pub fn open(
@@ -282,13 +371,32 @@ impl Recorder {
         start_ns: u64,
     ) -> Result<Self, RecordError> {
         let writer = match path {
-            Some(p) => Some(Self::writer(p)?),
+            Some(p) => Some(Self::writer(p, false)?),
             None => None,
         };
+        Self::start(
+            writer,
+            path.unwrap_or(Path::new("")),
+            live,
+            model,
+            info,
+            start_ns,
+        )
+    }
+
+    fn start(
+        writer: Option<mcap::Writer<BufWriter<File>>>,
+        path: &Path,
+        live: Option<LiveTap>,
+        model: &ArmModel,
+        info: &RunInfo,
+        start_ns: u64,
+    ) -> Result<Self, RecordError> {
         let mut rec = Recorder {
             writer,
             live,
-            path: path.map(Path::to_owned).unwrap_or_default(),
+            final_path: None,
+            path: path.to_owned(),
             model: *model,
             channels: BTreeMap::new(),
             schemas: BTreeMap::new(),
@@ -342,8 +450,16 @@ impl Recorder {
         Ok(rec)
     }
 
-    fn writer(path: &Path) -> Result<mcap::Writer<BufWriter<File>>, RecordError> {
-        let file = File::create(path).map_err(|source| RecordError::Create {
+    fn writer(path: &Path, new: bool) -> Result<mcap::Writer<BufWriter<File>>, RecordError> {
+        let file = if new {
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(path)
+        } else {
+            File::create(path)
+        };
+        let file = file.map_err(|source| RecordError::Create {
             path: path.to_owned(),
             source,
         })?;
@@ -581,15 +697,52 @@ impl Recorder {
         self.live.as_ref().map_or(0, LiveTap::dropped)
     }
 
-    /// Write the summary and close the file.
+    /// Write the summary and close the file; a run's recording ([`Recorder::open_run`]) is
+    /// then renamed from its [`partial_path`] to its name.
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
-        if let Some(w) = self.writer.as_mut() {
-            w.finish().map_err(|source| RecordError::Mcap {
+        self.close()?;
+        Ok(self.summary.clone())
+    }
+
+    /// Finish the file (once) and give a run's recording its name.
+    fn close(&mut self) -> Result<(), RecordError> {
+        if let Some(mut w) = self.writer.take() {
+            let mcap_err = |source| RecordError::Mcap {
                 path: self.path.clone(),
                 source,
-            })?;
+            };
+            w.finish().map_err(mcap_err)?;
+            let file = w
+                .into_inner()
+                .into_inner()
+                .map_err(|e| mcap_err(e.into_error().into()))?;
+            if let Some((path, replace)) = &self.final_path {
+                let publish = |source| RecordError::Publish {
+                    path: path.clone(),
+                    partial: self.path.clone(),
+                    source,
+                };
+                file.sync_all().map_err(publish)?;
+                if !replace && path.symlink_metadata().is_ok() {
+                    // Something took the name during the run: it is not replaced.
+                    return Err(publish(std::io::Error::new(
+                        std::io::ErrorKind::AlreadyExists,
+                        "a file took that name during the run (pass --force to replace it)",
+                    )));
+                }
+                std::fs::rename(&self.path, path).map_err(publish)?;
+            }
         }
-        Ok(self.summary.clone())
+        Ok(())
+    }
+}
+
+impl Drop for Recorder {
+    /// A recorder dropped without [`Recorder::finish`] (a Python session never closed, an
+    /// error unwinding) finishes its file and names it all the same, as the MCAP writer's
+    /// own drop does.
+    fn drop(&mut self) {
+        let _ = self.close();
     }
 }
 

@@ -81,6 +81,9 @@ pub struct Recovery {
     pub damage: Option<String>,
     /// Every damaged record left out while reading went on (a chunk whose CRC fails, ...).
     pub damaged: Vec<String>,
+    /// Whether reading stopped because the file ends inside a record: the unfinished last
+    /// chunk of a recording whose writer was killed, the one loss `recover` is for.
+    pub truncated: bool,
 }
 
 impl Recovery {
@@ -88,6 +91,15 @@ impl Recovery {
     #[must_use]
     pub fn message_count(&self) -> u64 {
         self.messages.values().sum()
+    }
+
+    /// Whether anything beyond the unfinished end of a killed recording was lost: a damaged
+    /// record left out, messages whose channel was lost, or damaged framing that stopped
+    /// the reading before the file's end (`arm-cli recover` then exits with
+    /// [`crate::cmd::recover::DAMAGED_EXIT`]).
+    #[must_use]
+    pub fn lost_data(&self) -> bool {
+        !self.damaged.is_empty() || self.orphans > 0 || (self.damage.is_some() && !self.truncated)
     }
 }
 
@@ -165,6 +177,7 @@ pub fn recover_stream<R: Read + Seek, W: Write + Seek>(
             Ok(LinearReadEvent::ReadRequest(need)) => {
                 if eof {
                     rec.damage = Some("the file ends inside a record".to_owned());
+                    rec.truncated = true;
                     break;
                 }
                 let buf = reader.insert(need.min(1 << 20));
@@ -179,6 +192,14 @@ pub fn recover_stream<R: Read + Seek, W: Write + Seek>(
             }
             Ok(LinearReadEvent::Record { data, opcode }) => (opcode, data),
             Err(e) => {
+                // A killed writer's unfinished end: the file ends inside a record, or in the
+                // chunk being written, whose length is still the writer's placeholder
+                // (u64::MAX, written over when the chunk is closed).
+                rec.truncated = matches!(e, mcap::McapError::UnexpectedEof if eof)
+                    || matches!(
+                        e,
+                        mcap::McapError::RecordTooLarge { opcode: 0x06, len: u64::MAX }
+                    );
                 rec.damage = Some(e.to_string());
                 break;
             }

@@ -109,6 +109,10 @@ impl Session {
         task: &str,
         settings: String,
     ) -> Result<Self> {
+        // Before the arm is opened: a recording that would replace a file is refused now.
+        if let Some(p) = &out.record {
+            crate::record::check_run_path(p, out.force)?;
+        }
         let target = open_target(model, spec)?;
         let info = RunInfo {
             task: task.to_owned(),
@@ -179,6 +183,7 @@ impl Session {
         let start_ns = now_ns();
         self.recorder = crate::live::recorder(
             self.out.record.as_deref(),
+            self.out.force,
             self.out.live.as_deref(),
             &self.model,
             &self.info,

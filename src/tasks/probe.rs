@@ -975,10 +975,14 @@ pub fn probe(
             "a real arm needs a real camera: add --camera DEV (the rendered scene only fits the simulated arm)"
         );
     }
+    if let Some(p) = &out.record {
+        crate::record::check_run_path(p, out.force)?;
+    }
     let mut target = open_target(model, spec)?;
     let start = now_ns();
     let mut rec = crate::live::recorder(
         out.record.as_deref(),
+        out.force,
         out.live.as_deref(),
         model,
         &RunInfo {

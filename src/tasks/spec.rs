@@ -418,8 +418,11 @@ impl TargetSpec {
 pub struct Outputs {
     /// Run the simulation on its virtual clock as fast as the CPU allows.
     pub fast: bool,
-    /// Record the run as MCAP into this file.
+    /// Record the run as MCAP into this file (written beside it as `FILE.partial` and renamed
+    /// at the end of the run, so a killed run never leaves a half file under this name).
     pub record: Option<PathBuf>,
+    /// Replace `record` if it exists (`--force`); without it an existing file is refused.
+    pub force: bool,
     /// Write the figures into this folder.
     pub plots: Option<PathBuf>,
     /// The command line (or Python call) for the recording's metadata.

@@ -196,9 +196,128 @@ fn recover_reports_a_damaged_chunk_and_never_says_complete() {
     b[(c.chunk_start_offset + c.chunk_length - c.compressed_size / 2) as usize] ^= 0x04;
     let damaged = d.join("damaged.mcap");
     std::fs::write(&damaged, &b).unwrap();
-    let out = crate::app::stdout_ok(&["recover", s(&damaged), "--out", s(&d.join("fixed.mcap"))]);
+    let fixed = d.join("fixed.mcap");
+    let run = crate::arm_cli(&["recover", s(&damaged), "--out", s(&fixed)]);
+    let out = String::from_utf8_lossy(&run.stdout);
     assert!(out.contains("damaged: chunk 1"), "{out}");
     assert!(!out.contains("it was rewritten as it was"), "{out}");
+    // Damage is told by the exit status too (scripts notice), and the salvage is written.
+    assert_eq!(run.status.code(), Some(3), "{out}");
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("was damaged") && err.contains("exit status 3"), "{err}");
+    assert!(mcap::Summary::read(&std::fs::read(&fixed).unwrap()).unwrap().is_some());
+    // A sound recording and a killed one (cut inside its last record) exit 0.
+    let again = d.join("again.mcap");
+    crate::app::stdout_ok(&["recover", s(&rec), "--out", s(&again)]);
+    let cut = d.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let out = crate::app::stdout_ok(&["recover", s(&cut), "--out", s(&d.join("cut-fixed.mcap"))]);
+    assert!(out.contains("cut short"), "{out}");
+    // --help says so.
+    let help = crate::app::stdout_ok(&["recover", "--help"]);
+    assert!(help.contains("Exit status") && help.contains("3"), "{help}");
+}
+
+fn names_in(d: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn a_run_never_records_over_a_file() {
+    let d = tmp("record-safe");
+    let precious = d.join("precious.mcap");
+    let p = s(&precious);
+    let runs: [&[&str]; 4] = [
+        &["circle", "--fast", "--record", p],
+        &["move", "150", "0", "120", "--fast", "--record", p],
+        &["home", "--fast", "--record", p],
+        &["probe", "--fast", "--record", p],
+    ];
+    std::fs::write(&precious, b"precious").unwrap();
+    for args in runs {
+        let e = stderr_fail(args);
+        assert!(e.contains("exists") && e.contains("--force"), "{args:?}: {e}");
+        assert_eq!(std::fs::read(&precious).unwrap(), b"precious", "{args:?}");
+        assert_eq!(names_in(&d), ["precious.mcap"], "{args:?}");
+    }
+    // --force replaces it, through a file beside it renamed at the end.
+    for args in runs {
+        let mut forced = args.to_vec();
+        forced.push("--force");
+        crate::app::stdout_ok(&forced);
+        let bytes = std::fs::read(&precious).unwrap();
+        assert!(
+            mcap::Summary::read(&bytes).unwrap().is_some(),
+            "{args:?}: a complete recording"
+        );
+        assert_eq!(names_in(&d), ["precious.mcap"], "{args:?}");
+    }
+    // A killed run's leftover is never replaced, even forced: it names recover.
+    let partial = d.join("precious.mcap.partial");
+    std::fs::write(&partial, b"half of a killed run").unwrap();
+    for force in [false, true] {
+        let mut args = vec!["circle", "--fast", "--record", p];
+        if force {
+            args.push("--force");
+        }
+        let e = stderr_fail(&args);
+        assert!(e.contains("killed") && e.contains("arm-cli recover"), "{e}");
+        assert_eq!(std::fs::read(&partial).unwrap(), b"half of a killed run");
+    }
+}
+
+fn wait_for(path: &Path, min_len: u64) {
+    let t = std::time::Instant::now();
+    while std::fs::metadata(path).map_or(true, |m| m.len() < min_len) {
+        assert!(t.elapsed().as_secs() < 60, "{} never appeared", path.display());
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+fn signal(child: &std::process::Child, sig: &str) {
+    let ok = std::process::Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .expect("kill runs")
+        .success();
+    assert!(ok, "kill {sig}");
+}
+
+#[test]
+fn a_killed_run_leaves_no_half_file_under_the_name_and_ctrl_c_keeps_the_recording() {
+    let d = tmp("record-kill");
+    for (sig, name) in [("-KILL", "killed.mcap"), ("-INT", "interrupted.mcap")] {
+        let path = d.join(name);
+        let partial = d.join(format!("{name}.partial"));
+        // The real-time circle lasts 8 s: stopped in the middle.
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_arm-cli"))
+            .args(["circle", "--record", s(&path)])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("arm-cli runs");
+        wait_for(&partial, 20_000);
+        assert!(!path.exists(), "{name}: under its name before the run ended");
+        signal(&child, sig);
+        let status = child.wait().unwrap();
+        if sig == "-KILL" {
+            // Nothing half-written under the name; the partial recovers.
+            assert!(!path.exists(), "{name}");
+            let out = crate::app::stdout_ok(&["recover", s(&partial), "--out", s(&path)]);
+            assert!(out.contains("/joint_states"), "{out}");
+        } else {
+            // Ctrl-C ends the run: the recording is finished and named.
+            assert!(!status.success());
+            assert!(!partial.exists(), "{name}: left as .partial");
+            let bytes = std::fs::read(&path).unwrap();
+            assert!(mcap::Summary::read(&bytes).unwrap().is_some(), "{name}");
+        }
+    }
 }
 
 #[test]
@@ -234,4 +353,100 @@ fn view_reads_a_recording_with_any_flipped_bit_without_a_panic() {
     // Most single flips land in a chunk: the rest of the recording still shows.
     assert!(shown > refused, "{shown} shown, {refused} refused");
     assert!(t.elapsed().as_secs_f64() < 10.0, "{:?}", t.elapsed());
+}
+
+/// The first line of what `addr` answers to `request` (within 3 s).
+fn first_line(addr: std::net::SocketAddr, request: &[u8]) -> String {
+    use std::io::{Read as _, Write as _};
+    let Ok(mut s) = std::net::TcpStream::connect(addr) else {
+        return "cannot connect".to_owned();
+    };
+    s.set_read_timeout(Some(std::time::Duration::from_secs(3)))
+        .unwrap();
+    if s.write_all(request).is_err() {
+        return "cannot send".to_owned();
+    }
+    let mut got = Vec::new();
+    let mut buf = [0u8; 512];
+    while !got.contains(&b'\n') {
+        match s.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => got.extend_from_slice(&buf[..n]),
+        }
+    }
+    String::from_utf8_lossy(&got)
+        .lines()
+        .next()
+        .unwrap_or("")
+        .to_owned()
+}
+
+#[test]
+fn slowloris_connections_lock_no_one_out_of_the_page_or_foxglove() {
+    use std::io::{ErrorKind, Read as _, Write as _};
+    use std::net::{SocketAddr, TcpStream};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::time::{Duration, Instant};
+    const HANDSHAKE: &[u8] = b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n";
+    let live = arm::live::Live::start("127.0.0.1:0", &arm_core::ArmModel::dtu()).unwrap();
+    let (page, fox) = (live.page_addr, live.foxglove_addr);
+    let stop = Arc::new(AtomicBool::new(false));
+    let stopped = stop.clone();
+    // 200 on the page and 48 on the Foxglove port (three times its cap), each sending one
+    // byte of a head that never ends every 2 s, and coming back at once when dropped.
+    let attacker = std::thread::spawn(move || {
+        let open = |a: SocketAddr| {
+            let mut s = TcpStream::connect(a).ok()?;
+            s.write_all(b"GET / HTTP/1.1\r\nX-Slow: ").ok()?;
+            s.set_nonblocking(true).ok()?;
+            Some(s)
+        };
+        let mut conns: Vec<(SocketAddr, Option<TcpStream>)> = std::iter::repeat_n(page, 200)
+            .chain(std::iter::repeat_n(fox, 48))
+            .map(|a| (a, open(a)))
+            .collect();
+        let mut reconnects = 0;
+        while !stopped.load(Ordering::SeqCst) {
+            for (a, c) in &mut conns {
+                let alive = c.as_mut().is_some_and(|s| {
+                    let mut b = [0u8; 512];
+                    let open = matches!(s.read(&mut b), Err(e) if e.kind() == ErrorKind::WouldBlock);
+                    open && s.write_all(b"a").is_ok()
+                });
+                if !alive {
+                    *c = open(*a);
+                    reconnects += 1;
+                }
+            }
+            for _ in 0..20 {
+                if stopped.load(Ordering::SeqCst) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+        reconnects
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = Instant::now();
+    let mut worst = Duration::ZERO;
+    let mut failures = Vec::new();
+    // Past the head deadline twice: the slow clients are dropped and come back.
+    while t0.elapsed() < Duration::from_secs(12) {
+        let t = Instant::now();
+        let p = first_line(page, b"GET / HTTP/1.1\r\nHost: x\r\n\r\n");
+        let w = first_line(fox, HANDSHAKE);
+        worst = worst.max(t.elapsed());
+        if !p.starts_with("HTTP/1.1 200") || !w.starts_with("HTTP/1.1 101") {
+            failures.push(format!("at {:.1} s: page {p:?}, Foxglove {w:?}", t0.elapsed().as_secs_f64()));
+        }
+        std::thread::sleep(Duration::from_millis(700));
+    }
+    stop.store(true, Ordering::SeqCst);
+    let reconnects = attacker.join().unwrap();
+    assert!(failures.is_empty(), "{failures:#?}");
+    assert!(worst < Duration::from_secs(2), "{worst:?}");
+    // The server did drop them at its deadline (they came back).
+    assert!(reconnects >= 200, "{reconnects} reconnections");
 }

@@ -163,8 +163,14 @@ def test_rosbags_reads_every_message(circle_mcap):
     assert count == 4 * 801 + 2 + health
 
 
+def partial(path):
+    """Where a run writes its recording `path` until it ends (renamed to `path` then)."""
+    return path.with_name(path.name + ".partial")
+
+
 def start_recording(path, *extra):
-    """Start `arm-cli circle --record path`; return the process once the file exists."""
+    """Start `arm-cli circle --record path`; return the process once the recording exists
+    (as `path.partial` while the run goes on)."""
     proc = subprocess.Popen(
         [str(arm_cli()), "circle", *extra, "--record", str(path)],
         cwd=REPO,
@@ -173,7 +179,7 @@ def start_recording(path, *extra):
         text=True,
     )
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not path.exists():
+    while time.monotonic() < deadline and not (partial(path).exists() or path.exists()):
         time.sleep(0.005)
     return proc
 
@@ -237,8 +243,10 @@ def test_a_recording_killed_at_any_time_recovers_all_but_half_a_second(tmp_path,
     finally:
         proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
-    linear, _ = read_linearly(path)
-    stamps = recovered_joint_states(path, tmp_path / "fixed.mcap")
+    # A killed run leaves no half file under the name it was given.
+    assert not path.exists()
+    linear, _ = read_linearly(partial(path))
+    stamps = recovered_joint_states(partial(path), tmp_path / "fixed.mcap")
     # Everything the stream held comes back, in order, every 10 ms.
     assert stamps == linear
     assert np.all(np.diff(stamps) == 10_000_000)
@@ -255,14 +263,19 @@ def test_a_fast_run_killed_mid_way_recovers(tmp_path):
     try:
         # Until the first flush is on disk (the fast circle takes well under a second).
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and path.stat().st_size < 20_000 and proc.poll() is None:
+        while (
+            time.monotonic() < deadline
+            and partial(path).exists()
+            and partial(path).stat().st_size < 20_000
+            and proc.poll() is None
+        ):
             time.sleep(0.001)
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.communicate(timeout=30)
     if proc.returncode != -signal.SIGKILL:
         pytest.fail("the fast run ended before it could be killed; nothing was tested")
-    stamps = recovered_joint_states(path, tmp_path / "fixed.mcap")
+    stamps = recovered_joint_states(partial(path), tmp_path / "fixed.mcap")
     assert len(stamps) >= 50 and np.all(np.diff(stamps) == 10_000_000)
 
 

@@ -21,7 +21,7 @@ use crate::bus::{Bus, Found};
 use crate::error::Error;
 use crate::protocol::Protocol;
 use crate::tables::{Model, Register};
-use crate::transport::Transport;
+use crate::transport::{Transport, TransportError};
 
 /// Baud rates a search tries, most likely first: both models' defaults, then the rest of
 /// the standard rates of the AX-12A and the X-series.
@@ -105,8 +105,11 @@ pub struct Change {
     pub to: i32,
 }
 
-/// Find the one servo plugged in: every protocol at every baud rate of `bauds`, IDs
-/// 0..=252, until one answers. Returns the bus (at that baud rate and protocol) and the
+/// Find the one servo plugged in: every protocol at every baud rate of `bauds`, until one
+/// answers. First the factory's ID 1 on Protocol 1.0 and a broadcast ping (every ID) on
+/// Protocol 2.0 at each rate, so a fresh servo is found in well under a second; then every
+/// ID 0..=252 on Protocol 1.0. A servo found on Protocol 1.0 is confirmed alone by a scan
+/// of every ID at its rate. Returns the bus (at that baud rate and protocol) and the
 /// servo's settings.
 ///
 /// # Errors
@@ -116,51 +119,67 @@ pub fn find_one<T: Transport>(
     mut transport: T,
     bauds: &[u32],
 ) -> Result<(Bus<T>, ServoInfo), ArmError> {
-    for &baud in bauds {
-        if transport.set_baud(baud).is_err() {
-            continue;
-        }
-        // Only the protocols of a model that has this baud rate; on Protocol 2.0 one
-        // broadcast ping asks every ID at once (253 pings would cost 253 timeouts).
-        let protocols = [Protocol::V1, Protocol::V2].into_iter().filter(|&p| {
-            Model::ALL
-                .iter()
-                .any(|m| m.protocol() == p && m.supports_baud(baud))
-        });
-        for protocol in protocols {
-            let mut bus = Bus::new(transport, protocol);
-            let found = match protocol {
-                Protocol::V1 => bus.scan(0..=252)?,
-                Protocol::V2 => bus
-                    .broadcast_ping()?
-                    .into_iter()
-                    .filter_map(|p| {
-                        let model_number = p.model_number?;
-                        Some(Found {
-                            id: p.id,
-                            protocol,
-                            baud: bus.transport().baud(),
-                            model_number,
-                            model: Model::from_model_number(model_number),
+    for every_id in [false, true] {
+        for &baud in bauds {
+            if transport.set_baud(baud).is_err() {
+                continue;
+            }
+            // Only the protocols of a model that has this baud rate; on Protocol 2.0 one
+            // broadcast ping asks every ID at once (253 pings would cost 253 timeouts), so
+            // the second pass has nothing to add there.
+            let protocols = [Protocol::V1, Protocol::V2].into_iter().filter(|&p| {
+                (p == Protocol::V1 || !every_id)
+                    && Model::ALL
+                        .iter()
+                        .any(|m| m.protocol() == p && m.supports_baud(baud))
+            });
+            for protocol in protocols {
+                let mut bus = Bus::new(transport, protocol);
+                let found = match protocol {
+                    Protocol::V1 => {
+                        let first = bus.scan(if every_id { 0..=252 } else { 1..=1 })?;
+                        if every_id || first.is_empty() {
+                            first
+                        } else {
+                            // Any other servo at this rate would be set up by mistake.
+                            bus.scan(0..=252)?
+                        }
+                    }
+                    Protocol::V2 => bus
+                        .broadcast_ping()?
+                        .into_iter()
+                        .filter_map(|p| {
+                            let model_number = p.model_number?;
+                            Some(Found {
+                                id: p.id,
+                                protocol,
+                                baud: bus.transport().baud(),
+                                model_number,
+                                model: Model::from_model_number(model_number),
+                            })
                         })
-                    })
-                    .collect(),
-            };
-            match found.as_slice() {
-                [] => transport = bus.into_transport(),
-                [one] => {
-                    let info = read_info(&mut bus, one)?;
-                    return Ok((bus, info));
-                }
-                more => {
-                    let ids: Vec<String> = more.iter().map(|f| f.id.to_string()).collect();
-                    return Err(ArmError::Calibration {
-                        reason: format!(
-                            "{} servos answer (IDs {}) at {baud} bps; set-up works on one servo at a time: unplug all but one",
-                            more.len(),
-                            ids.join(", ")
-                        ),
-                    });
+                        .collect(),
+                };
+                match found.as_slice() {
+                    [] => transport = bus.into_transport(),
+                    [one] => {
+                        let info = read_info(&mut bus, one)?;
+                        return Ok((bus, info));
+                    }
+                    more => {
+                        let mut ids: Vec<String> =
+                            more.iter().take(8).map(|f| f.id.to_string()).collect();
+                        if more.len() > 8 {
+                            ids.push("...".to_owned());
+                        }
+                        return Err(ArmError::Calibration {
+                            reason: format!(
+                                "{} servos answer (IDs {}) at {baud} bps; set-up works on one servo at a time: unplug all but one",
+                                more.len(),
+                                ids.join(", ")
+                            ),
+                        });
+                    }
                 }
             }
         }
@@ -401,15 +420,123 @@ pub struct Outcome {
     pub centred_at: Option<i32>,
 }
 
+/// A joint's set-up (the search, the EEPROM writes, the centring move) ends within this on
+/// the bus's clock, whatever the bus does (silent, garbage, echoes, late, partial or
+/// wrong-ID replies): past it every bus operation fails and [`set_up_joint`] returns an
+/// error that names the bound.
+pub const SETUP_BOUND: Duration = Duration::from_secs(10);
+
+/// A transport that stops at `deadline` (its own clock) plus the time spent waiting for the
+/// user's answers: reads wait no longer, sleeps end there, and after it every read and
+/// write fails, so that no sequence of bus operations outlives it.
+struct Bounded<T> {
+    inner: T,
+    deadline: Duration,
+    state: std::rc::Rc<BoundState>,
+}
+
+#[derive(Default)]
+struct BoundState {
+    /// Whether the bound was reached.
+    tripped: std::cell::Cell<bool>,
+    /// Time spent asking the user (not the bus's).
+    asking: std::cell::Cell<Duration>,
+}
+
+impl<T: Transport> Bounded<T> {
+    fn end(&self) -> Duration {
+        self.deadline + self.state.asking.get()
+    }
+
+    fn check(&self) -> Result<(), TransportError> {
+        if self.inner.now() < self.end() {
+            return Ok(());
+        }
+        self.state.tripped.set(true);
+        Err(TransportError::Io {
+            op: "setting up",
+            source: std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                "the set-up's time bound has passed",
+            ),
+        })
+    }
+}
+
+impl<T: Transport> Transport for Bounded<T> {
+    fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        self.check()?;
+        self.inner.write_all(bytes)
+    }
+    fn read(&mut self, buf: &mut [u8], deadline: Duration) -> Result<usize, TransportError> {
+        self.check()?;
+        self.inner.read(buf, deadline.min(self.end()))
+    }
+    fn discard_input(&mut self) -> Result<(), TransportError> {
+        self.inner.discard_input()
+    }
+    fn baud(&self) -> u32 {
+        self.inner.baud()
+    }
+    fn set_baud(&mut self, baud: u32) -> Result<(), TransportError> {
+        self.inner.set_baud(baud)
+    }
+    fn now(&self) -> Duration {
+        self.inner.now()
+    }
+    fn sleep_until(&mut self, t: Duration) {
+        self.inner.sleep_until(t.min(self.end()));
+    }
+    fn latency(&self) -> Duration {
+        self.inner.latency()
+    }
+}
+
 /// Set up joint `j` (0-based) of the profile `cal`: find the one servo plugged in, offer a
 /// factory reset if `offer_reset`, write what differs from [`target`] (each write only if
 /// `ask` says yes), and offer the centring move. A servo already set up is left alone:
 /// nothing differs, nothing is written.
 ///
+/// Bounded by [`SETUP_BOUND`] on the transport's clock.
+///
 /// # Errors
 /// As [`find_one`], [`apply`]; [`ArmError::WrongModel`] if the servo is not the profile's
 /// model.
 pub fn set_up_joint<T: Transport>(
+    transport: T,
+    cal: &Calibration,
+    j: usize,
+    offer_reset: bool,
+    mut ask: impl FnMut(&Question, &ServoInfo) -> bool,
+) -> Result<(T, Outcome), ArmError> {
+    let state = std::rc::Rc::new(BoundState::default());
+    let bounded = Bounded {
+        deadline: transport.now() + SETUP_BOUND,
+        inner: transport,
+        state: std::rc::Rc::clone(&state),
+    };
+    // The user's time to answer is not the bus's: the bound waits for it.
+    let asking = std::rc::Rc::clone(&state);
+    let timed_ask = move |q: &Question, info: &ServoInfo| {
+        let t = std::time::Instant::now();
+        let yes = ask(q, info);
+        asking.asking.set(asking.asking.get() + t.elapsed());
+        yes
+    };
+    match set_up_bounded(bounded, cal, j, offer_reset, timed_ask) {
+        Ok((t, out)) => Ok((t.inner, out)),
+        Err(_) if state.tripped.get() => Err(ArmError::Calibration {
+            reason: format!(
+                "joint {}: no servo was set up within the set-up's bound of {} s: no servo answers as one servo should (the bus is silent, or answers with garbage, echoes, late, partial or wrong-ID replies); check the 12 V supply and the cable, that exactly one servo is plugged in, that no other program uses the port and that the adapter does not echo what it sends (TX and RX bridged), then run set-up again",
+                j + 1,
+                SETUP_BOUND.as_secs()
+            ),
+        }),
+        Err(e) => Err(e),
+    }
+}
+
+fn set_up_bounded<T: Transport>(
     transport: T,
     cal: &Calibration,
     j: usize,

@@ -44,11 +44,13 @@ impl PySession {
     /// A session on the simulated arm. `record`: an MCAP file to record into; `live`:
     /// `True` (or an address `HOST:PORT`) serves the live page; `seed`: the scene of
     /// candies the camera sees; `fast`: the simulator's virtual clock as fast as the CPU
-    /// allows (False: real time).
+    /// allows (False: real time). An existing `record` file is refused unless `overwrite`;
+    /// the recording is written as `record` + `.partial` and renamed when the session closes.
     #[staticmethod]
-    #[pyo3(signature = (*, record=None, live=None, seed=11, fast=true, model=None))]
+    #[pyo3(signature = (*, record=None, overwrite=false, live=None, seed=11, fast=true, model=None))]
     fn simulated(
         record: Option<PathBuf>,
+        overwrite: bool,
         live: Option<&Bound<'_, PyAny>>,
         seed: u64,
         fast: bool,
@@ -69,6 +71,7 @@ impl PySession {
         let out = Outputs {
             fast,
             record,
+            force: overwrite,
             plots: None,
             command_line: "armcore.Session.simulated()".to_owned(),
             live,

@@ -178,6 +178,7 @@ impl Runner {
     fn new(
         model: Option<&Bound<'_, PyArmModel>>,
         record: Option<String>,
+        overwrite: bool,
         port: Option<String>,
         calibration: Option<String>,
         protocol: u8,
@@ -193,6 +194,7 @@ impl Runner {
         let out = Outputs {
             fast: true,
             record: record.map(PathBuf::from),
+            force: overwrite,
             plots: None,
             command_line: command_line.to_owned(),
             live: None,
@@ -221,7 +223,8 @@ fn bad_task(e: impl std::fmt::Display) -> PyErr {
 }
 
 /// Run the circle task (problems 3-10) on the simulated arm (or the arm on `port`), on the
-/// simulator's virtual clock, recording to the MCAP file `record` when given. `task` is a
+/// simulator's virtual clock, recording to the MCAP file `record` when given (an existing file is refused unless
+/// `overwrite`). `task` is a
 /// dict of the task's settings (as `arm-cli circle --task FILE` reads: knots, interpolant,
 /// samples, payload_n, pitch_rad, centre_mm, radius_mm, points, timing={...},
 /// tracking={...}) or a TOML file's path; the default is the assignment's. Returns a dict:
@@ -229,11 +232,16 @@ fn bad_task(e: impl std::fmt::Display) -> PyErr {
 /// trajectory_time_s, wall_time_s, max/rms_joint_error_rad (4,), max/rms_tip_error_mm,
 /// max_circle_error_mm, lead_ms, tracking_gain, final_correction_rad, recording.
 #[pyfunction]
-#[pyo3(signature = (*, task=None, record=None, port=None, calibration=None, protocol=1, model=None))]
+#[pyo3(signature = (*, task=None, record=None, overwrite=false, port=None, calibration=None, protocol=1, model=None))]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "keyword arguments of the Python API"
+)]
 pub fn run_circle<'py>(
     py: Python<'py>,
     task: Option<&Bound<'py, PyAny>>,
     record: Option<String>,
+    overwrite: bool,
     port: Option<String>,
     calibration: Option<String>,
     protocol: u8,
@@ -245,6 +253,7 @@ pub fn run_circle<'py>(
     let runner = Runner::new(
         model,
         record,
+        overwrite,
         port,
         calibration,
         protocol,
@@ -258,14 +267,14 @@ pub fn run_circle<'py>(
 /// Run the probe task (problem 11b) on a seeded synthetic scene with the simulated arm
 /// (or the arm on `port`): plan views, detect and back-project the red candies, touch
 /// each, recording to the MCAP file `record` when given (camera images, annotations,
-/// joints and frames). `task` is a dict of the probe task's settings (seed, candies,
+/// joints and frames; an existing file is refused unless `overwrite`). `task` is a dict of the probe task's settings (seed, candies,
 /// red_fraction, table_z, camera_height, approach, hold, sector={...}; SI units) or a TOML
 /// file's path; `seed` and `candies` override it. Returns a dict: task (as run), seed,
 /// candies, reds, views, located (K, 3) m, touches (T, 3) target m, touch_tips (T, 3) m,
 /// hits (T,) bool, touch_errors_mm (T,), missed (M, 3) m, wrong, max_error_mm,
 /// mean_error_mm.
 #[pyfunction]
-#[pyo3(signature = (*, task=None, seed=None, candies=None, record=None, port=None, calibration=None, protocol=1, model=None))]
+#[pyo3(signature = (*, task=None, seed=None, candies=None, record=None, overwrite=false, port=None, calibration=None, protocol=1, model=None))]
 #[allow(
     clippy::too_many_arguments,
     reason = "keyword arguments of the Python API"
@@ -276,6 +285,7 @@ pub fn run_probe<'py>(
     seed: Option<u64>,
     candies: Option<usize>,
     record: Option<String>,
+    overwrite: bool,
     port: Option<String>,
     calibration: Option<String>,
     protocol: u8,
@@ -292,6 +302,7 @@ pub fn run_probe<'py>(
     let runner = Runner::new(
         model,
         record,
+        overwrite,
         port,
         calibration,
         protocol,

@@ -69,3 +69,21 @@ def test_look_renders_the_camera_at_the_measured_pose():
         other = s.look()
         # A different view of the same table.
         assert np.abs(img.astype(int) - other.astype(int)).mean() > 1.0
+
+
+def test_a_session_never_records_over_a_file_unless_overwrite(tmp_path):
+    rec = tmp_path / "precious.mcap"
+    rec.write_bytes(b"precious")
+    with pytest.raises(ac.ArmError, match="exists.*overwrite=True"):
+        ac.Session.simulated(record=rec)
+    with pytest.raises(ac.ArmError, match="exists.*overwrite=True"):
+        ac.run_circle(record=str(rec))
+    assert rec.read_bytes() == b"precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["precious.mcap"]
+    with ac.Session.simulated(record=rec, overwrite=True) as s:
+        s.move_tip([0.16, 0.03, 0.06], -math.pi / 2)
+        # Until the session ends the recording is beside the file, under .partial.
+        assert rec.read_bytes() == b"precious"
+        assert (tmp_path / "precious.mcap.partial").exists()
+    assert rec.read_bytes().startswith(b"\x89MCAP")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["precious.mcap"]

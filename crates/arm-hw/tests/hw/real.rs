@@ -713,3 +713,146 @@ fn each_alarm_gets_its_own_remedy() {
     let o = msg(xl430::HW_OVERLOAD);
     assert!(o.contains("load") && o.contains("clear-alarms"), "{o}");
 }
+
+/// A bus that answers every request as `reply(request) -> (delay s, bytes)` says.
+fn scripted(
+    mut reply: impl FnMut(&[u8]) -> (f64, Vec<u8>),
+) -> arm_hw::sim::ScriptedTransport<impl arm_hw::sim::Answer> {
+    arm_hw::sim::ScriptedTransport::from_fn(move |req: &[u8], t: f64, q: &mut arm_hw::sim::Arrivals| {
+        let (delay, bytes) = reply(req);
+        for (k, &b) in bytes.iter().enumerate() {
+            q.push(t + delay + 1e-5 * k as f64, b);
+        }
+    })
+}
+
+/// A Protocol 1.0 status from `id` with `data`.
+fn status_v1(id: u8, data: &[u8]) -> Vec<u8> {
+    let mut b = [0u8; 64];
+    let n = arm_hw::protocol::v1::encode_status(&mut b, id, 0, data).unwrap();
+    b[..n].to_vec()
+}
+
+/// The ID a Protocol 1.0 request is for (0 when it is no such request).
+fn request_id(req: &[u8]) -> u8 {
+    if req.starts_with(&[0xFF, 0xFF]) && req.len() > 2 {
+        req[2]
+    } else {
+        0
+    }
+}
+
+#[test]
+fn set_up_on_a_silent_or_hostile_bus_ends_within_its_bound_with_a_clear_error() {
+    use arm_hw::Transport as _;
+    let cal = Calibration::course(Protocol::V1);
+    let bound = setup::SETUP_BOUND.as_secs_f64();
+    assert!(bound <= 10.0, "{bound}");
+    let mut seed = 0x2545_F491_4F6C_DD1Du64;
+    let noise = move |n: usize| -> Vec<u8> {
+        (0..n)
+            .map(|_| {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                seed as u8
+            })
+            .collect()
+    };
+    type Bus = Box<dyn arm_hw::Transport>;
+    let buses: Vec<(&str, Box<dyn Fn() -> Bus>)> = vec![
+        (
+            "silent",
+            Box::new(|| Box::new(SimTransport::new(ServoBus::factory_fresh(Model::Ax12a, 0), 1_000_000))),
+        ),
+        (
+            "garbage",
+            Box::new(move || {
+                let mut noise = noise.clone();
+                Box::new(scripted(move |_| (0.000_2, noise(24))))
+            }),
+        ),
+        ("echo", Box::new(|| Box::new(scripted(|req| (0.0, req.to_vec()))))),
+        ("babble", Box::new(|| Box::new(scripted(|_| (0.000_1, vec![0xFF; 200]))))),
+        (
+            "wrong ids",
+            Box::new(|| Box::new(scripted(|req| (0.000_2, status_v1(request_id(req) ^ 1, &[]))))),
+        ),
+        (
+            "late replies",
+            Box::new(|| Box::new(scripted(|req| (0.03, status_v1(request_id(req), &[12, 0]))))),
+        ),
+        (
+            "partial replies",
+            Box::new(|| {
+                Box::new(scripted(|req| {
+                    let s = status_v1(request_id(req), &[12, 0]);
+                    (0.000_2, s[..s.len() - 2].to_vec())
+                }))
+            }),
+        ),
+        (
+            "every ID answers",
+            Box::new(|| {
+                Box::new(scripted(|req| {
+                    let n = if req.get(4) == Some(&2) { usize::from(req[6]) } else { 0 };
+                    let data: Vec<u8> = [12u8, 0].into_iter().cycle().take(n).collect();
+                    (0.000_2, status_v1(request_id(req), &data))
+                }))
+            }),
+        ),
+        (
+            "stuck EEPROM",
+            Box::new(|| {
+                let mut fresh = ServoBus::factory_fresh(Model::Ax12a, 1);
+                fresh.servo_mut(1).unwrap().set_stuck(Stuck {
+                    eeprom: true,
+                    ..Stuck::default()
+                });
+                Box::new(SimTransport::new(fresh, 1_000_000))
+            }),
+        ),
+    ];
+    for (name, make) in &buses {
+        for dry_run in [false, true] {
+            let mut t = make();
+            let (start, wall) = (t.now(), std::time::Instant::now());
+            let r = setup::set_up_joint(&mut t, &cal, 0, false, |_, _| !dry_run).map(|(_, out)| out);
+            let took = (t.now() - start).as_secs_f64();
+            let e = match r {
+                Ok(out) if dry_run && *name == "stuck EEPROM" => {
+                    // Nothing written, nothing claimed: the dry run of a real servo.
+                    assert!(out.written.is_empty(), "{name}: {out:?}");
+                    continue;
+                }
+                Ok(out) => panic!("{name} (dry run {dry_run}): set-up said done: {out:?}"),
+                Err(e) => e.to_string(),
+            };
+            assert!(
+                took <= bound + 0.5,
+                "{name} (dry run {dry_run}): {took:.1} s on the bus's clock, over the {bound} s bound: {e}"
+            );
+            assert!(wall.elapsed().as_secs_f64() < 10.0, "{name}: {:?} of real time", wall.elapsed());
+            eprintln!("{name} (dry run {dry_run}): {took:.2} s: {e}");
+            // Each error says what to do.
+            assert!(
+                e.contains("check") || e.contains("unplug") || e.contains("power it off"),
+                "{name} (dry run {dry_run}): {e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_fresh_servo_behind_a_slow_adapter_is_set_up_within_the_bound() {
+    // A 16 ms latency timer (an FTDI adapter out of the box) on every reply.
+    for model in Model::ALL {
+        let cal = Calibration::course(model.protocol());
+        let mut t = SimTransport::new(ServoBus::factory_fresh(model, 1), 1_000_000);
+        t.set_latency_timer_ms(16.0);
+        let (_, out) = setup::set_up_joint(t, &cal, 0, false, yes)
+            .unwrap_or_else(|e| panic!("{model}: {e}"));
+        assert!(!out.written.is_empty(), "{model}");
+        assert!(out.centred_at.is_some(), "{model}");
+    }
+}

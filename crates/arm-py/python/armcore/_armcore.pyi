@@ -410,6 +410,7 @@ def run_circle(
     *,
     task: Union[dict[str, object], str, os.PathLike[str], None] = None,
     record: Optional[str] = None,
+    overwrite: bool = False,
     port: Optional[str] = None,
     calibration: Optional[str] = None,
     protocol: int = 1,
@@ -421,6 +422,7 @@ def run_probe(
     seed: Optional[int] = None,
     candies: Optional[int] = None,
     record: Optional[str] = None,
+    overwrite: bool = False,
     port: Optional[str] = None,
     calibration: Optional[str] = None,
     protocol: int = 1,
@@ -436,6 +438,7 @@ class Session:
     def simulated(
         *,
         record: Optional[Union[str, os.PathLike[str]]] = None,
+        overwrite: bool = False,
         live: Optional[Union[bool, str]] = None,
         seed: int = 11,
         fast: bool = True,

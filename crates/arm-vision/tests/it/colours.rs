@@ -6,12 +6,12 @@ use arm_vision::scene::{CandyColour, SceneConfig, render_scene};
 
 use crate::common::{score, typical_pose};
 
-#[test]
-fn every_colour_of_the_lab_is_classified() {
+/// For each seed, the scenes of ten candies of `colour` and what the detector (all colours)
+/// made of them: `(seed, candies, blobs' colours)`.
+fn classified(colour: CandyColour, k: usize) -> Vec<(u64, usize, Vec<(Option<CandyColour>, [f64; 3])>)> {
     let params = DetectorParams::all_colours();
-    let mut failures = Vec::new();
-    for (k, colour) in CandyColour::ALL.into_iter().enumerate() {
-        for seed in 0..2 {
+    (0..2)
+        .map(|seed| {
             let seed = 900 + 10 * k as u64 + seed;
             let mut cfg = SceneConfig::new(seed, typical_pose(seed));
             cfg.required = vec![colour; 10];
@@ -19,29 +19,66 @@ fn every_colour_of_the_lab_is_classified() {
             cfg.margin_px = 80.0;
             let scene = render_scene(&cfg).unwrap();
             let blobs = detect(&scene.image.view().unwrap(), &params).unwrap();
-            let wrong: Vec<_> = blobs
+            let seen = blobs
                 .iter()
-                .filter(|b| b.colour != Some(colour))
                 .map(|b| (b.colour, b.mean_bgr.map(|v| v.round())))
                 .collect();
-            let right = blobs.len() - wrong.len();
-            if colour == CandyColour::Brown {
-                // Known weakness of the lab model: shaded brown lies between Skittles'
-                // grape and the paper's grey rims, so brown is split and taken for purple;
-                // what the probe needs is that it is never red.
-                if blobs.iter().any(|b| b.colour == Some(CandyColour::Red)) {
-                    failures.push(format!("brown seed {seed}: taken for red"));
-                }
-                continue;
-            }
-            if !wrong.is_empty() || right != scene.candies.len() {
-                failures.push(format!(
-                    "{colour:?} seed {seed}: {right} of {} found, wrong {wrong:?}",
-                    scene.candies.len()
-                ));
-            }
+            (seed, scene.candies.len(), seen)
+        })
+        .collect()
+}
+
+/// Every failure of `colour`'s scenes to come out as exactly its candies, all of `colour`.
+fn misclassified(colour: CandyColour, k: usize) -> Vec<String> {
+    classified(colour, k)
+        .into_iter()
+        .filter_map(|(seed, candies, seen)| {
+            let wrong: Vec<_> = seen.iter().filter(|(c, _)| *c != Some(colour)).collect();
+            let right = seen.len() - wrong.len();
+            (!wrong.is_empty() || right != candies).then(|| {
+                format!("{colour:?} seed {seed}: {right} of {candies} found, wrong {wrong:?}")
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn every_colour_of_the_lab_but_brown_is_classified() {
+    let mut failures = Vec::new();
+    for (k, colour) in CandyColour::ALL.into_iter().enumerate() {
+        if colour != CandyColour::Brown {
+            failures.extend(misclassified(colour, k));
         }
     }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// Brown's weaker claim, the one the probe needs: a brown candy is never taken for red.
+#[test]
+fn brown_is_never_taken_for_red() {
+    let k = CandyColour::ALL
+        .into_iter()
+        .position(|c| c == CandyColour::Brown)
+        .expect("brown is a lab colour");
+    for (seed, _, seen) in classified(CandyColour::Brown, k) {
+        assert!(
+            seen.iter().all(|(c, _)| *c != Some(CandyColour::Red)),
+            "brown seed {seed}: taken for red: {seen:?}"
+        );
+    }
+}
+
+/// The full claim for brown, which the lab model does not meet yet: shaded brown lies
+/// between Skittles' grape and the paper's grey rims, so brown is split and taken for
+/// purple. Run with `--ignored` to see where it stands.
+#[test]
+#[ignore = "known weakness of the lab colour model: shaded brown is taken for purple"]
+fn brown_is_classified() {
+    let k = CandyColour::ALL
+        .into_iter()
+        .position(|c| c == CandyColour::Brown)
+        .expect("brown is a lab colour");
+    let failures = misclassified(CandyColour::Brown, k);
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
