@@ -215,7 +215,12 @@ pub(crate) fn refuse(s: TcpStream, status: &str, body: &[u8]) -> std::io::Result
     Ok(())
 }
 
-pub(crate) fn respond(mut s: TcpStream, status: &str, kind: &str, body: &[u8]) -> std::io::Result<()> {
+pub(crate) fn respond(
+    mut s: TcpStream,
+    status: &str,
+    kind: &str,
+    body: &[u8],
+) -> std::io::Result<()> {
     write!(
         s,
         "HTTP/1.1 {status}\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n",

@@ -145,9 +145,7 @@ pub enum RecordError {
         partial: PathBuf,
     },
     /// The finished recording could not be given its name.
-    #[error(
-        "cannot name the recording {path}: {source}; the whole recording is kept as {partial}"
-    )]
+    #[error("cannot name the recording {path}: {source}; the whole recording is kept as {partial}")]
     Publish {
         /// The file the run was asked to record.
         path: PathBuf,

@@ -198,7 +198,10 @@ pub fn recover_stream<R: Read + Seek, W: Write + Seek>(
                 rec.truncated = matches!(e, mcap::McapError::UnexpectedEof if eof)
                     || matches!(
                         e,
-                        mcap::McapError::RecordTooLarge { opcode: 0x06, len: u64::MAX }
+                        mcap::McapError::RecordTooLarge {
+                            opcode: 0x06,
+                            len: u64::MAX
+                        }
                     );
                 rec.damage = Some(e.to_string());
                 break;

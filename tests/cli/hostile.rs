@@ -204,8 +204,15 @@ fn recover_reports_a_damaged_chunk_and_never_says_complete() {
     // Damage is told by the exit status too (scripts notice), and the salvage is written.
     assert_eq!(run.status.code(), Some(3), "{out}");
     let err = String::from_utf8_lossy(&run.stderr);
-    assert!(err.contains("was damaged") && err.contains("exit status 3"), "{err}");
-    assert!(mcap::Summary::read(&std::fs::read(&fixed).unwrap()).unwrap().is_some());
+    assert!(
+        err.contains("was damaged") && err.contains("exit status 3"),
+        "{err}"
+    );
+    assert!(
+        mcap::Summary::read(&std::fs::read(&fixed).unwrap())
+            .unwrap()
+            .is_some()
+    );
     // A sound recording and a killed one (cut inside its last record) exit 0.
     let again = d.join("again.mcap");
     crate::app::stdout_ok(&["recover", s(&rec), "--out", s(&again)]);
@@ -241,7 +248,10 @@ fn a_run_never_records_over_a_file() {
     std::fs::write(&precious, b"precious").unwrap();
     for args in runs {
         let e = stderr_fail(args);
-        assert!(e.contains("exists") && e.contains("--force"), "{args:?}: {e}");
+        assert!(
+            e.contains("exists") && e.contains("--force"),
+            "{args:?}: {e}"
+        );
         assert_eq!(std::fs::read(&precious).unwrap(), b"precious", "{args:?}");
         assert_eq!(names_in(&d), ["precious.mcap"], "{args:?}");
     }
@@ -274,7 +284,11 @@ fn a_run_never_records_over_a_file() {
 fn wait_for(path: &Path, min_len: u64) {
     let t = std::time::Instant::now();
     while std::fs::metadata(path).map_or(true, |m| m.len() < min_len) {
-        assert!(t.elapsed().as_secs() < 60, "{} never appeared", path.display());
+        assert!(
+            t.elapsed().as_secs() < 60,
+            "{} never appeared",
+            path.display()
+        );
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
 }
@@ -302,7 +316,10 @@ fn a_killed_run_leaves_no_half_file_under_the_name_and_ctrl_c_keeps_the_recordin
             .spawn()
             .expect("arm-cli runs");
         wait_for(&partial, 20_000);
-        assert!(!path.exists(), "{name}: under its name before the run ended");
+        assert!(
+            !path.exists(),
+            "{name}: under its name before the run ended"
+        );
         signal(&child, sig);
         let status = child.wait().unwrap();
         if sig == "-KILL" {
@@ -411,7 +428,8 @@ fn slowloris_connections_lock_no_one_out_of_the_page_or_foxglove() {
             for (a, c) in &mut conns {
                 let alive = c.as_mut().is_some_and(|s| {
                     let mut b = [0u8; 512];
-                    let open = matches!(s.read(&mut b), Err(e) if e.kind() == ErrorKind::WouldBlock);
+                    let open =
+                        matches!(s.read(&mut b), Err(e) if e.kind() == ErrorKind::WouldBlock);
                     open && s.write_all(b"a").is_ok()
                 });
                 if !alive {
@@ -439,7 +457,10 @@ fn slowloris_connections_lock_no_one_out_of_the_page_or_foxglove() {
         let w = first_line(fox, HANDSHAKE);
         worst = worst.max(t.elapsed());
         if !p.starts_with("HTTP/1.1 200") || !w.starts_with("HTTP/1.1 101") {
-            failures.push(format!("at {:.1} s: page {p:?}, Foxglove {w:?}", t0.elapsed().as_secs_f64()));
+            failures.push(format!(
+                "at {:.1} s: page {p:?}, Foxglove {w:?}",
+                t0.elapsed().as_secs_f64()
+            ));
         }
         std::thread::sleep(Duration::from_millis(700));
     }

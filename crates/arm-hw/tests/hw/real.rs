@@ -718,12 +718,14 @@ fn each_alarm_gets_its_own_remedy() {
 fn scripted(
     mut reply: impl FnMut(&[u8]) -> (f64, Vec<u8>),
 ) -> arm_hw::sim::ScriptedTransport<impl arm_hw::sim::Answer> {
-    arm_hw::sim::ScriptedTransport::from_fn(move |req: &[u8], t: f64, q: &mut arm_hw::sim::Arrivals| {
-        let (delay, bytes) = reply(req);
-        for (k, &b) in bytes.iter().enumerate() {
-            q.push(t + delay + 1e-5 * k as f64, b);
-        }
-    })
+    arm_hw::sim::ScriptedTransport::from_fn(
+        move |req: &[u8], t: f64, q: &mut arm_hw::sim::Arrivals| {
+            let (delay, bytes) = reply(req);
+            for (k, &b) in bytes.iter().enumerate() {
+                q.push(t + delay + 1e-5 * k as f64, b);
+            }
+        },
+    )
 }
 
 /// A Protocol 1.0 status from `id` with `data`.
@@ -759,24 +761,39 @@ fn set_up_on_a_silent_or_hostile_bus_ends_within_its_bound_with_a_clear_error() 
             })
             .collect()
     };
-    type Bus = Box<dyn arm_hw::Transport>;
-    let buses: Vec<(&str, Box<dyn Fn() -> Bus>)> = vec![
+    type MakeBus = Box<dyn Fn() -> Box<dyn arm_hw::Transport>>;
+    let buses: Vec<(&str, MakeBus)> = vec![
         (
             "silent",
-            Box::new(|| Box::new(SimTransport::new(ServoBus::factory_fresh(Model::Ax12a, 0), 1_000_000))),
+            Box::new(|| {
+                Box::new(SimTransport::new(
+                    ServoBus::factory_fresh(Model::Ax12a, 0),
+                    1_000_000,
+                ))
+            }),
         ),
         (
             "garbage",
             Box::new(move || {
-                let mut noise = noise.clone();
+                let mut noise = noise;
                 Box::new(scripted(move |_| (0.000_2, noise(24))))
             }),
         ),
-        ("echo", Box::new(|| Box::new(scripted(|req| (0.0, req.to_vec()))))),
-        ("babble", Box::new(|| Box::new(scripted(|_| (0.000_1, vec![0xFF; 200]))))),
+        (
+            "echo",
+            Box::new(|| Box::new(scripted(|req| (0.0, req.to_vec())))),
+        ),
+        (
+            "babble",
+            Box::new(|| Box::new(scripted(|_| (0.000_1, vec![0xFF; 200])))),
+        ),
         (
             "wrong ids",
-            Box::new(|| Box::new(scripted(|req| (0.000_2, status_v1(request_id(req) ^ 1, &[]))))),
+            Box::new(|| {
+                Box::new(scripted(|req| {
+                    (0.000_2, status_v1(request_id(req) ^ 1, &[]))
+                }))
+            }),
         ),
         (
             "late replies",
@@ -795,7 +812,11 @@ fn set_up_on_a_silent_or_hostile_bus_ends_within_its_bound_with_a_clear_error() 
             "every ID answers",
             Box::new(|| {
                 Box::new(scripted(|req| {
-                    let n = if req.get(4) == Some(&2) { usize::from(req[6]) } else { 0 };
+                    let n = if req.get(4) == Some(&2) {
+                        usize::from(req[6])
+                    } else {
+                        0
+                    };
                     let data: Vec<u8> = [12u8, 0].into_iter().cycle().take(n).collect();
                     (0.000_2, status_v1(request_id(req), &data))
                 }))
@@ -817,7 +838,8 @@ fn set_up_on_a_silent_or_hostile_bus_ends_within_its_bound_with_a_clear_error() 
         for dry_run in [false, true] {
             let mut t = make();
             let (start, wall) = (t.now(), std::time::Instant::now());
-            let r = setup::set_up_joint(&mut t, &cal, 0, false, |_, _| !dry_run).map(|(_, out)| out);
+            let r =
+                setup::set_up_joint(&mut t, &cal, 0, false, |_, _| !dry_run).map(|(_, out)| out);
             let took = (t.now() - start).as_secs_f64();
             let e = match r {
                 Ok(out) if dry_run && *name == "stuck EEPROM" => {
@@ -832,7 +854,11 @@ fn set_up_on_a_silent_or_hostile_bus_ends_within_its_bound_with_a_clear_error() 
                 took <= bound + 0.5,
                 "{name} (dry run {dry_run}): {took:.1} s on the bus's clock, over the {bound} s bound: {e}"
             );
-            assert!(wall.elapsed().as_secs_f64() < 10.0, "{name}: {:?} of real time", wall.elapsed());
+            assert!(
+                wall.elapsed().as_secs_f64() < 10.0,
+                "{name}: {:?} of real time",
+                wall.elapsed()
+            );
             eprintln!("{name} (dry run {dry_run}): {took:.2} s: {e}");
             // Each error says what to do.
             assert!(
@@ -850,8 +876,8 @@ fn a_fresh_servo_behind_a_slow_adapter_is_set_up_within_the_bound() {
         let cal = Calibration::course(model.protocol());
         let mut t = SimTransport::new(ServoBus::factory_fresh(model, 1), 1_000_000);
         t.set_latency_timer_ms(16.0);
-        let (_, out) = setup::set_up_joint(t, &cal, 0, false, yes)
-            .unwrap_or_else(|e| panic!("{model}: {e}"));
+        let (_, out) =
+            setup::set_up_joint(t, &cal, 0, false, yes).unwrap_or_else(|e| panic!("{model}: {e}"));
         assert!(!out.written.is_empty(), "{model}");
         assert!(out.centred_at.is_some(), "{model}");
     }

@@ -6,9 +6,13 @@ use arm_vision::scene::{CandyColour, SceneConfig, render_scene};
 
 use crate::common::{score, typical_pose};
 
+/// What the detector made of one scene: its seed, how many candies it holds, and each
+/// blob's colour and mean BGR.
+type Classified = (u64, usize, Vec<(Option<CandyColour>, [f64; 3])>);
+
 /// For each seed, the scenes of ten candies of `colour` and what the detector (all colours)
 /// made of them: `(seed, candies, blobs' colours)`.
-fn classified(colour: CandyColour, k: usize) -> Vec<(u64, usize, Vec<(Option<CandyColour>, [f64; 3])>)> {
+fn classified(colour: CandyColour, k: usize) -> Vec<Classified> {
     let params = DetectorParams::all_colours();
     (0..2)
         .map(|seed| {
