@@ -304,12 +304,17 @@ def test_ctrl_c_stops_safely_and_closes_the_recording(tmp_path):
         text=True,
     )
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (path.exists() and path.stat().st_size > 40_000):
+    # The run records into path.partial until it ends.
+    while time.monotonic() < deadline and not (
+        partial(path).exists() and partial(path).stat().st_size > 40_000
+    ):
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 1, (out, err)
     assert "Ctrl-C" in err and "STOPPED" in out
+    # Ctrl-C ends the run: its recording is closed and given its name.
+    assert not partial(path).exists()
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
