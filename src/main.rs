@@ -54,6 +54,10 @@ enum Command {
     /// the same; 1 when nothing was written.
     Recover(arm::cmd::recover::RecoverArgs),
     /// Set up servos one at a time (ID, baud rate, return delay, limits) from the profile.
+    ///
+    /// Each joint's set-up (the search, the writes, the centring move) ends within 10 s of
+    /// bus time, whatever the bus does; a bus where no servo answers as one should (silent,
+    /// garbage, echoes, late or partial replies) ends in an error that says so.
     Setup(arm::cmd::setup::SetupArgs),
     /// Why does my arm not work: every check of the bus and the servos, with fixes.
     Doctor(arm::cmd::doctor::DoctorArgs),
