@@ -443,6 +443,7 @@ def run_circle(
     *,
     task: Union[dict[str, object], str, os.PathLike[str], None] = None,
     record: Optional[str] = None,
+    overwrite: bool = False,
     port: Optional[str] = None,
     calibration: Optional[str] = None,
     protocol: int = 1,
@@ -454,6 +455,7 @@ def run_probe(
     seed: Optional[int] = None,
     candies: Optional[int] = None,
     record: Optional[str] = None,
+    overwrite: bool = False,
     port: Optional[str] = None,
     calibration: Optional[str] = None,
     protocol: int = 1,
@@ -469,6 +471,7 @@ class Session:
     def simulated(
         *,
         record: Optional[Union[str, os.PathLike[str]]] = None,
+        overwrite: bool = False,
         live: Optional[Union[bool, str]] = None,
         seed: int = 11,
         fast: bool = True,
