@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use arm_core::{Joints, forward};
 use arm_vision::camera::{CANDY_CENTRE_HEIGHT_M, Intrinsics, pixels_to_plane};
 use arm_vision::colour::{CandyColour, ColourModel};
-use arm_vision::detect::{Blob, DetectorParams, candy_area_px, detect, detect_debug};
+use arm_vision::detect::{Blob, CandySize, DetectorParams, candy_area_px, detect, detect_sized};
 use arm_vision::image::{load_image, save_image};
 use clap::Args;
 use serde::Serialize;
@@ -29,6 +29,11 @@ pub struct DetectArgs {
     /// green, blue, pink, purple, brown).
     #[arg(long, default_value = "red")]
     pub colour: String,
+    /// The colours present, comma-separated (e.g. `red,yellow,green,purple`): the model
+    /// keeps only these classes and gives every candy the nearest of them (pink to red,
+    /// lime to green). Without it every class of the model is possible.
+    #[arg(long, value_name = "COLOURS", value_delimiter = ',')]
+    pub palette: Option<Vec<String>>,
     /// Colour model file (JSON or TOML with `background_bgr` and `classes`, as
     /// `ColourModel` serialises) instead of the built-in lab model.
     #[arg(long, value_name = "FILE")]
@@ -73,6 +78,16 @@ struct Row {
     split_from: u32,
     #[serde(skip_serializing_if = "Option::is_none")]
     table_mm: Option<[f64; 3]>,
+    /// The candy diameter of the photo the detector used, px, and where it came from
+    /// (`pose` or `image`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    candy_diameter_px: Option<f64>,
+    candy_size_from: &'static str,
+}
+
+/// Where the candy size came from.
+fn size_from(s: CandySize) -> &'static str {
+    if s.from_pose { "pose" } else { "image" }
 }
 
 /// The detector settings of the arguments: `--params`, then `--colour-model` and
@@ -94,10 +109,25 @@ fn params_of(a: &DetectArgs) -> Result<DetectorParams> {
     if let Some(m) = &a.colour_model {
         params.model = ColourModel::load(m)?;
     }
+    if let Some(names) = &a.palette {
+        let mut palette = Vec::with_capacity(names.len());
+        for name in names {
+            match CandyColour::from_name(name.trim()) {
+                Some(c) => palette.push(c),
+                None => bail!(
+                    "--palette: {name:?} is no colour: list some of red, orange, yellow, green, blue, pink, purple, brown"
+                ),
+            }
+        }
+        params.model = params.model.restricted(&palette)?;
+    }
     params.colours = match a.colour.as_str() {
         "all" => Vec::new(),
         name => match CandyColour::from_name(name) {
-            Some(c) => vec![c],
+            Some(c) if params.model.index_of(c).is_some() => vec![c],
+            Some(_) => {
+                bail!("--colour {name:?} is not in the --palette: add it there or pick another")
+            }
             None => bail!(
                 "--colour {name:?}: use red, all, or one of orange, yellow, green, blue, pink, purple, brown"
             ),
@@ -107,8 +137,9 @@ fn params_of(a: &DetectArgs) -> Result<DetectorParams> {
     Ok(params)
 }
 
-/// The image and one row per candy (with table positions when `--q` is given).
-fn detect_rows(a: &DetectArgs) -> Result<(arm_vision::Image, Vec<Row>)> {
+/// The image, one row per candy (with table positions when `--q` is given) and the candy
+/// size used.
+fn detect_rows(a: &DetectArgs) -> Result<(arm_vision::Image, Vec<Row>, CandySize)> {
     let Some(path) = &a.image else {
         bail!("give a photo (arm-cli detect IMAGE) or --eval DIR");
     };
@@ -125,9 +156,16 @@ fn detect_rows(a: &DetectArgs) -> Result<(arm_vision::Image, Vec<Row>)> {
             params.candy_area_px = candy_area_px(intr, cam, a.table_z_mm * 1e-3, 0.011)?;
         }
     }
-    let (blobs, dbg) = detect_debug(&img.view()?, &params)?;
-    if let Some(out) = &a.debug {
+    let (blobs, size, dbg) = detect_sized(&img.view()?, &params, a.debug.is_some())?;
+    if let (Some(out), Some(dbg)) = (&a.debug, dbg) {
         save_image(out, &dbg.view()?)?;
+        if let Some(d) = size.diameter_px {
+            eprintln!(
+                "candy diameter {d:.1} px (from the {}); debug image {}",
+                size_from(size),
+                out.display()
+            );
+        }
     }
     let table = match &pose {
         Some((intr, cam)) => Some(table_positions(a, intr, cam, &blobs)?),
@@ -146,9 +184,11 @@ fn detect_rows(a: &DetectArgs) -> Result<(arm_vision::Image, Vec<Row>)> {
             mean_bgr: b.mean_bgr,
             split_from: b.split_from,
             table_mm: table.as_ref().map(|t: &Vec<[f64; 3]>| t[i]),
+            candy_diameter_px: size.diameter_px,
+            candy_size_from: size_from(size),
         })
         .collect();
-    Ok((img, rows))
+    Ok((img, rows, size))
 }
 
 /// Runs `arm-cli detect`.
@@ -161,7 +201,7 @@ pub fn run(a: &DetectArgs) -> Result<()> {
         let text = evaluate(a, dir)?;
         return emit(&text);
     }
-    let (img, rows) = detect_rows(a)?;
+    let (img, rows, size) = detect_rows(a)?;
     let mut text = String::new();
     if a.json {
         text = serde_json::to_string_pretty(&rows)?;
@@ -173,9 +213,12 @@ pub fn run(a: &DetectArgs) -> Result<()> {
     } else {
         format!(" {}", a.colour)
     };
+    let dia = size.diameter_px.map_or(String::new(), |d| {
+        format!(", candy diameter {d:.1} px from the {}", size_from(size))
+    });
     writeln!(
         text,
-        "{}: {} candies{what} ({}x{} px)",
+        "{}: {} candies{what} ({}x{} px{dia})",
         a.image
             .as_deref()
             .unwrap_or(std::path::Path::new(""))
@@ -323,6 +366,10 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
     }
     let mut out = String::new();
     let (mut red_exact, mut red_n, mut within) = (0, 0, 0);
+    // MARPE (the score of the course whose photos are in shared/photos/put-candies): per
+    // photo the sum of the absolute count errors over its labelled colours divided by
+    // their total, averaged over the photos with any candy.
+    let (mut marpe_sum, mut marpe_n) = (0.0, 0usize);
     // Per half (every second photo by name, from the first / from the second): the
     // built-in model and settings were fitted on the first half only.
     let mut halves = [[0usize; 3]; 2];
@@ -342,6 +389,15 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
         }
         within += usize::from(all_ok);
         halves[i % 2][2] += usize::from(all_ok);
+        let total: usize = r.counts.iter().map(|c| c.2).sum();
+        if total > 0 {
+            let err: usize = r.counts.iter().map(|c| c.1.abs_diff(c.2)).sum();
+            #[allow(clippy::cast_precision_loss, reason = "counts")]
+            {
+                marpe_sum += err as f64 / total as f64;
+            }
+            marpe_n += 1;
+        }
         out.push('\n');
     }
     if rows.len() >= 2 {
@@ -359,9 +415,11 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
             rows.len() / 2
         )?;
     }
+    #[allow(clippy::cast_precision_loss, reason = "counts")]
+    let marpe = 100.0 * marpe_sum / marpe_n.max(1) as f64;
     writeln!(
         out,
-        "{} photos: red count exact on {red_exact} of {red_n}; every colour within one on {within} of {}",
+        "{} photos: red count exact on {red_exact} of {red_n}; every colour within one on {within} of {}; MARPE {marpe:.1} %",
         rows.len(),
         rows.len()
     )?;
@@ -409,6 +467,7 @@ mod tests {
         let args = DetectArgs {
             image: Some(path.clone()),
             colour: "red".into(),
+            palette: None,
             colour_model: None,
             eval: None,
             json: true,
@@ -419,7 +478,8 @@ mod tests {
             params: None,
             table_z_mm: 0.0,
         };
-        let (_, rows) = detect_rows(&args).unwrap();
+        let (_, rows, size) = detect_rows(&args).unwrap();
+        assert!(size.from_pose && size.diameter_px.is_some_and(|d| d > 5.0));
         assert_eq!(rows.len(), 2);
         for t in &truth {
             let best = rows

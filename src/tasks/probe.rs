@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use arm_core::ik::{TipTarget, ik_closest};
 use arm_core::{ArmModel, Joints, Pose, forward};
 use arm_vision::camera::{CANDY_CENTRE_HEIGHT_M, pixels_to_plane, world_to_pixels};
-use arm_vision::detect::{Blob, DetectorParams, detect};
+use arm_vision::detect::{Blob, DetectorParams, candy_area_px, detect};
 use arm_vision::scene::{Candy, CandyColour, SceneConfig, render_scene};
 use arm_vision::{Image, Intrinsics, PixelFormat};
 use nalgebra::{Point2, Point3, Vector3};
@@ -674,7 +674,13 @@ fn look(
     let m = drive.hold(&view.q, task.hold)?;
     let camera = forward(model, &m.position).camera_optical(model);
     let image = eyes.picture(k, &camera)?;
-    let blobs = detect(&image.view()?, &DetectorParams::red())
+    // The size prior from the camera: a candy's diameter at the table's distance.
+    let params = DetectorParams {
+        candy_area_px: candy_area_px(&eyes.intr, &camera, task.table_z, CANDY_DIAMETER_M)
+            .with_context(|| format!("view {} does not see the table", k + 1))?,
+        ..DetectorParams::red()
+    };
+    let blobs = detect(&image.view()?, &params)
         .with_context(|| format!("detection failed in view {}", k + 1))?;
     let kept: Vec<&Blob> = blobs
         .iter()

@@ -73,27 +73,205 @@ struct Region {
 
 const PAD: i32 = 2;
 
-/// Runs the colour-model detector: candies of the wanted colours, and the outlines it
-/// rejected (fragments smaller than a third of a candy).
+/// The candy size of one image as the detector used it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CandySize {
+    /// Diameter of one candy, px: from the camera pose, or estimated from the image
+    /// (`None`: the image has no candy-coloured region to measure).
+    pub diameter_px: Option<f64>,
+    /// The diameter came from the camera pose (`DetectorParams::candy_area_px`).
+    pub from_pose: bool,
+}
+
+/// The lengths of the colour-model path for one image, px.
+struct Lengths {
+    window: u32,
+    open: u32,
+    min_area: f64,
+    blur: f64,
+}
+
+/// The light window of the first classification (the one the candy size is measured
+/// on), as a fraction of the image's long side: 136 px of the 1024 px of the
+/// development photos. It scales with the image, so the first estimate does not depend
+/// on the resolution; the lengths of the detection proper then scale with the candy.
+const FIRST_WINDOW_OF_LONG_SIDE: f64 = 136.0 / 1024.0;
+
+/// The lengths scaled to the candy size (see `DetectorParams::reference_diameter_px`),
+/// the first estimate of that size, and the classified image (labels, brightness).
+#[allow(clippy::type_complexity, reason = "internal")]
+fn scaled(
+    m: &Mat,
+    rgb: bool,
+    lut: &crate::colour::Lut,
+    params: &DetectorParams,
+) -> Result<(Lengths, CandySize, Vec<u8>, Vec<u8>)> {
+    let as_given = Lengths {
+        window: params.light_window_px,
+        open: params.open_px,
+        min_area: params.min_area_px,
+        blur: params.shadow_blur_px,
+    };
+    let from_pose = params.candy_area_px > 0.0;
+    let pose_d = from_pose.then(|| (4.0 * params.candy_area_px / std::f64::consts::PI).sqrt());
+    if params.reference_diameter_px <= 0.0 {
+        let (l, b) = classify(m, lut, as_given.window, params.normalise_light, rgb)?;
+        let size = CandySize {
+            diameter_px: pose_d,
+            from_pose,
+        };
+        return Ok((as_given, size, l, b));
+    }
+    let mut first = None;
+    let d = match pose_d {
+        Some(d) => d,
+        None => {
+            let long = f64::from(m.cols().max(m.rows()));
+            let w1 = window_px(long * FIRST_WINDOW_OF_LONG_SIDE);
+            let (l, b) = classify(m, lut, w1, params.normalise_light, rgb)?;
+            let d = diameter_from_labels(&l, m.cols(), m.rows(), params.model.classes.len())?;
+            let Some(d) = d else {
+                let size = CandySize {
+                    diameter_px: None,
+                    from_pose,
+                };
+                return Ok((as_given, size, l, b));
+            };
+            first = Some((w1, l, b));
+            d
+        }
+    };
+    if std::env::var_os("ARM_DEBUG_FIRST_D").is_some() {
+        eprintln!("first d {d:.2}");
+    }
+    let f = d / params.reference_diameter_px;
+    let len = Lengths {
+        window: window_px(f64::from(params.light_window_px) * f),
+        open: if params.open_px > 1 {
+            odd_px(f64::from(params.open_px) * f)
+        } else {
+            params.open_px
+        },
+        min_area: params.min_area_px * f * f,
+        blur: params.shadow_blur_px * f,
+    };
+    let size = CandySize {
+        diameter_px: Some(d),
+        from_pose,
+    };
+    let (l, b) = match first {
+        Some((w1, l, b)) if w1 == len.window => (l, b),
+        _ => classify(m, lut, len.window, params.normalise_light, rgb)?,
+    };
+    Ok((len, size, l, b))
+}
+
+/// A light window of `v` px within the range `DetectorParams::validate` allows.
+fn window_px(v: f64) -> u32 {
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "clamped"
+    )]
+    let w = v.round().clamp(16.0, 4096.0) as u32;
+    w
+}
+
+/// The odd kernel side nearest to `v` px (a centred kernel), 1..=101.
+fn odd_px(v: f64) -> u32 {
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "clamped"
+    )]
+    let k = (2.0 * ((v - 1.0) / 2.0).round() + 1.0).clamp(1.0, 101.0) as u32;
+    k
+}
+
+/// The candy diameter of a classified image, px, from the distance transform of its
+/// candy-coloured regions (each colour's regions filled, holes such as logos included):
+/// a disc of radius r has its distance-transform peak of height r at its centre, and a
+/// candy in a row or a packed group still has one of about r (its nearest background is
+/// to the side), so the median height of the peaks is the radius. The peaks are local
+/// maxima over a window of one radius, higher than half a radius; the radius they need
+/// is first guessed from the median distance of all region pixels (r (1 - 1/sqrt 2) for
+/// a disc), then refined twice by the peaks themselves. Nothing in it is in px, so it
+/// scales with the image; specks and fragments count little because the median is taken
+/// over pixels first and over peaks of at least half a candy's radius then. `None`
+/// without any candy-coloured pixel.
+fn diameter_from_labels(labels: &[u8], w: i32, h: i32, classes: usize) -> Result<Option<f64>> {
+    let label_mat = Mat::from_slice(labels)?.reshape(1, h)?.try_clone()?;
+    let mut all = Mat::new_rows_cols_with_default(h, w, cvcore::CV_32FC1, Scalar::all(0.0))?;
+    for i in 0..classes {
+        let mask = label_mask(&label_mat, i + 1)?;
+        if cvcore::count_non_zero(&mask)? == 0 {
+            continue;
+        }
+        let cs = contours_of(&mask, Point::new(0, 0))?;
+        let mut filled = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
+        imgproc::draw_contours(
+            &mut filled,
+            &cs,
+            -1,
+            Scalar::all(255.0),
+            imgproc::FILLED,
+            imgproc::LINE_8,
+            &cvcore::no_array(),
+            i32::MAX,
+            Point::new(0, 0),
+        )?;
+        let mut dt = Mat::default();
+        imgproc::distance_transform(&filled, &mut dt, imgproc::DIST_L2, 5, cvcore::CV_32F)?;
+        let src = std::mem::take(&mut all);
+        cvcore::max(&src, &dt, &mut all)?;
+    }
+    let mut vals = Vec::new();
+    for y in 0..h {
+        vals.extend(
+            all.at_row::<f32>(y)?
+                .iter()
+                .filter(|&&v| v > 0.0)
+                .map(|&v| f64::from(v)),
+        );
+    }
+    let Some(m) = median(&mut vals) else {
+        return Ok(None);
+    };
+    let mut r = (m / (1.0 - std::f64::consts::FRAC_1_SQRT_2)).max(1.0);
+    for _ in 0..3 {
+        let mut peaks: Vec<f64> = local_maxima(&all, r, 0.5 * r)?
+            .into_iter()
+            .map(|(_, _, v)| f64::from(v))
+            .collect();
+        match area_median(&mut peaks) {
+            Some(p) => r = p.max(1.0),
+            None => break,
+        }
+    }
+    Ok(Some(2.0 * r))
+}
+
+/// Runs the colour-model detector: candies of the wanted colours, the outlines it
+/// rejected (fragments smaller than a third of a candy), and the candy size it used.
 pub(crate) fn find(
     m: &Mat,
     rgb: bool,
     params: &DetectorParams,
-) -> Result<(Vec<Found>, Vec<Vector<Point>>)> {
+) -> Result<(Vec<Found>, Vec<Vector<Point>>, CandySize)> {
     let model = &params.model;
     let lut = lut_for(model)?;
-    let (labels, bright) = classify(m, &lut, params.light_window_px, params.normalise_light, rgb)?;
+    let (len, mut size, labels, bright) = scaled(m, rgb, &lut, params)?;
     let (w, h) = (m.cols(), m.rows());
     let label_mat = Mat::from_slice(&labels)?.reshape(1, h)?.try_clone()?;
     let mut bright_mat = Mat::from_slice(&bright)?.reshape(1, h)?.try_clone()?;
-    if params.shadow_blur_px > 0.0 {
+    if len.blur > 0.0 {
         let src = std::mem::take(&mut bright_mat);
         imgproc::gaussian_blur(
             &src,
             &mut bright_mat,
             cvcore::Size::new(0, 0),
-            params.shadow_blur_px,
-            params.shadow_blur_px,
+            len.blur,
+            len.blur,
             cvcore::BORDER_REPLICATE,
         )?;
     }
@@ -103,16 +281,16 @@ pub(crate) fn find(
     }
     let wanted =
         |i: usize| params.colours.is_empty() || params.colours.contains(&model.classes[i].colour);
-    let open = kernel(params.open_px)?;
+    let open = kernel(len.open)?;
     let mut regions = Vec::new();
     let mut rejected = Vec::new();
     #[allow(clippy::cast_precision_loss, reason = "pixel counts")]
     for (i, class) in model.classes.iter().enumerate() {
-        if (counts[i + 1] as f64) < params.min_area_px {
+        if (counts[i + 1] as f64) < len.min_area {
             continue;
         }
         let mut mask = label_mask(&label_mat, i + 1)?;
-        if params.open_px > 1 {
+        if len.open > 1 {
             let src = std::mem::take(&mut mask);
             imgproc::morphology_ex(
                 &src,
@@ -127,7 +305,7 @@ pub(crate) fn find(
         }
         for c in contours_of(&mask, Point::new(0, 0))? {
             let s = shape(c)?;
-            if s.area < params.min_area_px {
+            if s.area < len.min_area {
                 continue;
             }
             regions.push(region(s, i, &bright_mat, class.shadow_cut, &open, w, h)?);
@@ -136,11 +314,16 @@ pub(crate) fn find(
     let radius = if params.candy_area_px > 0.0 {
         (params.candy_area_px / std::f64::consts::PI).sqrt()
     } else {
-        match radius_estimate(&regions, params.min_area_px)? {
+        match radius_estimate(&regions, len.min_area)? {
             Some(r) => r,
-            None => return Ok((Vec::new(), rejected)),
+            None => return Ok((Vec::new(), rejected, size)),
         }
     };
+    if !size.from_pose {
+        // The diameter the splitting uses: measured again on the regions with their
+        // shadow lines cut.
+        size.diameter_px = Some(2.0 * radius);
+    }
     let single = std::f64::consts::PI * radius * radius;
     // Peaks of every region (also of colours not reported): the regions with one peak
     // give the typical area of one candy.
@@ -196,7 +379,7 @@ pub(crate) fn find(
             });
         }
     }
-    Ok((out, rejected))
+    Ok((out, rejected, size))
 }
 
 /// One pixel of a region's filled mask: ROI coordinates and whether it is of the
@@ -458,7 +641,7 @@ fn split_large_parts(
 pub(crate) fn mask(m: &Mat, rgb: bool, params: &DetectorParams) -> Result<Mat> {
     let model = &params.model;
     let lut = lut_for(model)?;
-    let (mut labels, _) = classify(m, &lut, params.light_window_px, params.normalise_light, rgb)?;
+    let (len, _, mut labels, _) = scaled(m, rgb, &lut, params)?;
     for l in &mut labels {
         let keep = *l != 0
             && (params.colours.is_empty()
@@ -470,7 +653,7 @@ pub(crate) fn mask(m: &Mat, rgb: bool, params: &DetectorParams) -> Result<Mat> {
     let raw = Mat::from_slice(&labels)?
         .reshape(1, m.rows())?
         .try_clone()?;
-    if params.open_px <= 1 {
+    if len.open <= 1 {
         return Ok(raw);
     }
     let mut out = Mat::default();
@@ -478,7 +661,7 @@ pub(crate) fn mask(m: &Mat, rgb: bool, params: &DetectorParams) -> Result<Mat> {
         &raw,
         &mut out,
         imgproc::MORPH_OPEN,
-        &kernel(params.open_px)?,
+        &kernel(len.open)?,
         Point::new(-1, -1),
         1,
         cvcore::BORDER_CONSTANT,
@@ -622,6 +805,21 @@ fn radius_estimate(regions: &[Region], min_area: f64) -> Result<Option<f64>> {
         );
     }
     Ok(Some(median(&mut vals).unwrap_or(r0).max(1.0)))
+}
+
+/// The median of peak heights `v` weighted by the area of a disc of that radius: the
+/// height below which half the area of the peaks' discs lies (specks weigh little).
+fn area_median(v: &mut [f64]) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    let total: f64 = v.iter().map(|x| x * x).sum();
+    let mut acc = 0.0;
+    for &x in v.iter() {
+        acc += x * x;
+        if 2.0 * acc >= total {
+            return Some(x);
+        }
+    }
+    None
 }
 
 fn median(v: &mut [f64]) -> Option<f64> {

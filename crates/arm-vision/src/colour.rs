@@ -129,6 +129,61 @@ impl ColourModel {
         self.classes.iter().position(|c| c.colour == colour)
     }
 
+    /// The model restricted to the colours of `palette` (the colours a user knows are
+    /// there). Each class not listed is merged into the listed class nearest to it (the
+    /// smallest distance between their prototypes): what is a candy and what is
+    /// background stays as the whole model says, and every candy is given the nearest of
+    /// the listed colours (pink to red, lime to green).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an empty palette or a colour the model lacks.
+    pub fn restricted(&self, palette: &[CandyColour]) -> Result<Self> {
+        if palette.is_empty() {
+            return Err(Error::InvalidParameter {
+                what: "palette",
+                value: "[]".into(),
+                hint: "list at least one colour, e.g. red,yellow,green,purple",
+            });
+        }
+        let mut classes: Vec<ColourClass> = Vec::with_capacity(palette.len());
+        for &c in palette {
+            let Some(i) = self.index_of(c) else {
+                return Err(Error::InvalidParameter {
+                    what: "palette",
+                    value: c.name().into(),
+                    hint: "a colour of the colour model (see its classes)",
+                });
+            };
+            if !classes.iter().any(|k| k.colour == c) {
+                classes.push(self.classes[i].clone());
+            }
+        }
+        let d2 = |a: &[u8; 3], b: &[u8; 3]| -> i32 {
+            (0..3)
+                .map(|k| (i32::from(a[k]) - i32::from(b[k])).pow(2))
+                .sum()
+        };
+        let gap = |a: &ColourClass, b: &ColourClass| -> i32 {
+            a.prototypes_bgr
+                .iter()
+                .flat_map(|p| b.prototypes_bgr.iter().map(move |q| d2(p, q)))
+                .min()
+                .unwrap_or(i32::MAX)
+        };
+        let kept = classes.len();
+        for other in self.classes.iter().filter(|c| !palette.contains(&c.colour)) {
+            let nearest = (0..kept).min_by_key(|&k| gap(&classes[k], other));
+            if let Some(k) = nearest {
+                let protos = other.prototypes_bgr.clone();
+                classes[k].prototypes_bgr.extend(protos);
+            }
+        }
+        Ok(ColourModel {
+            background_bgr: self.background_bgr.clone(),
+            classes,
+        })
+    }
+
     /// Checks that there is at least one class, every class and the background have
     /// prototypes, no colour appears twice and cuts lie in 0..1.
     ///

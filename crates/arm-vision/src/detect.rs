@@ -21,6 +21,7 @@ use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{Intrinsics, pixels_to_plane};
+pub use crate::candies::CandySize;
 use crate::candies::Found;
 use crate::colour::{CandyColour, ColourModel};
 use crate::error::{Error, Result, finite};
@@ -42,6 +43,12 @@ pub struct HsvRange {
 /// The widest brightness blur before the shadow cut, px ([`DetectorParams::shadow_blur_px`]):
 /// a candy is about 30 px across in the course's photos; OpenCV's time grows with it.
 pub const MAX_SHADOW_BLUR_PX: f64 = 25.0;
+/// The candy diameter, px, of the development photos (`shared/photos/skittles`, 1024 x
+/// 768): the median over the 100 photos of the diameter [`crate::candies`] estimates from
+/// each. The model path's lengths in px (`light_window_px` 136, `open_px` 5,
+/// `min_area_px` 300, `shadow_blur_px` 1.5) were chosen on those photos, so they hold at
+/// this diameter and are scaled from it (a measurement, not a choice).
+pub const REFERENCE_DIAMETER_PX: f64 = 61.5;
 
 /// Everything the detector can be tuned with. Serialisable, so users keep their own
 /// lighting's thresholds in a file.
@@ -57,12 +64,19 @@ pub struct DetectorParams {
     pub colours: Vec<CandyColour>,
     /// Divide by the paper's illumination before classifying (with the model).
     pub normalise_light: bool,
-    /// Width of the window of the paper-illumination estimate, px: wider than any group
-    /// of candies, narrower than the light's changes.
+    /// Width of the window of the paper-illumination estimate, px at
+    /// `reference_diameter_px`: wider than any group of candies, narrower than the light's
+    /// changes.
     pub light_window_px: u32,
     /// Expected area of one candy, px^2 (from a camera pose: [`candy_area_px`]); 0 = from
     /// the image (the typical single candy over all colours).
     pub candy_area_px: f64,
+    /// With the model: the candy diameter, px, at which the lengths in px of these
+    /// settings (`light_window_px`, `open_px`, `min_area_px`, `shadow_blur_px`) hold.
+    /// Each is used as that multiple of the image's own candy diameter (from
+    /// `candy_area_px`, or estimated from the image), so the same scene at any
+    /// resolution or camera distance is measured alike. 0 = lengths in px as given.
+    pub reference_diameter_px: f64,
     /// Smallest distance between the centres of two touching candies, in candy radii
     /// (with the model; 2 = just touching).
     pub peak_separation: f64,
@@ -131,6 +145,7 @@ impl DetectorParams {
             normalise_light: true,
             light_window_px: 136,
             candy_area_px: 0.0,
+            reference_diameter_px: REFERENCE_DIAMETER_PX,
             peak_separation: 1.5,
             shadow_blur_px: 1.5,
             split_area: 1.5,
@@ -154,6 +169,7 @@ impl DetectorParams {
             normalise_light: true,
             light_window_px: 136,
             candy_area_px: 0.0,
+            reference_diameter_px: 0.0,
             peak_separation: 1.5,
             shadow_blur_px: 1.5,
             split_area: 1.5,
@@ -233,6 +249,7 @@ impl DetectorParams {
             ("split_below_convexity", self.split_below_convexity),
             ("split_core_fraction", self.split_core_fraction),
             ("candy_area_px", self.candy_area_px),
+            ("reference_diameter_px", self.reference_diameter_px),
             ("peak_separation", self.peak_separation),
             ("shadow_blur_px", self.shadow_blur_px),
             ("split_area", self.split_area),
@@ -313,7 +330,28 @@ pub struct Blob {
 /// # Errors
 /// [`Error::BadChannels`] for a grey image, [`Error::InvalidParameter`] for bad params.
 pub fn detect(image: &ImageView<'_>, params: &DetectorParams) -> Result<Vec<Blob>> {
-    image.with_mat(|m| run(m, image.format(), params, false).map(|(b, _)| b))
+    image.with_mat(|m| run(m, image.format(), params, false).map(|(b, _, _)| b))
+}
+
+/// As [`detect`], also returning the candy size the detector used (from the pose's
+/// `candy_area_px`, or estimated from the image) and, with `debug`, the annotated image
+/// of [`detect_debug`].
+///
+/// # Errors
+/// As [`detect`].
+pub fn detect_sized(
+    image: &ImageView<'_>,
+    params: &DetectorParams,
+    debug: bool,
+) -> Result<(Vec<Blob>, CandySize, Option<Image>)> {
+    image.with_mat(|m| {
+        let (b, dbg, size) = run(m, image.format(), params, debug)?;
+        let dbg = match dbg {
+            Some(d) => Some(Image::from_mat(&d)?),
+            None => None,
+        };
+        Ok((b, size, dbg))
+    })
 }
 
 /// As [`detect`], also returning an annotated BGR copy of the image: the mask's outlines
@@ -323,7 +361,7 @@ pub fn detect(image: &ImageView<'_>, params: &DetectorParams) -> Result<Vec<Blob
 /// As [`detect`].
 pub fn detect_debug(image: &ImageView<'_>, params: &DetectorParams) -> Result<(Vec<Blob>, Image)> {
     image.with_mat(|m| {
-        let (b, dbg) = run(m, image.format(), params, true)?;
+        let (b, dbg, _) = run(m, image.format(), params, true)?;
         let dbg = dbg.ok_or(Error::InvalidParameter {
             what: "debug image",
             value: String::new(),
@@ -338,7 +376,7 @@ pub fn detect_debug(image: &ImageView<'_>, params: &DetectorParams) -> Result<(V
 /// # Errors
 /// As [`detect`]; [`Error::EmptyImage`] for an empty matrix.
 pub fn detect_mat(bgr: &Mat, params: &DetectorParams) -> Result<Vec<Blob>> {
-    run(bgr, PixelFormat::Bgr, params, false).map(|(b, _)| b)
+    run(bgr, PixelFormat::Bgr, params, false).map(|(b, _, _)| b)
 }
 
 /// The binary colour mask after morphology (255 = candidate pixel), as a grey image.
@@ -939,13 +977,19 @@ fn run(
     format: PixelFormat,
     params: &DetectorParams,
     want_debug: bool,
-) -> Result<(Vec<Blob>, Option<Mat>)> {
+) -> Result<(Vec<Blob>, Option<Mat>, CandySize)> {
     check_input(m, format)?;
     params.validate()?;
-    let (kept, rejected) = if params.bands.is_empty() {
+    let (kept, rejected, size) = if params.bands.is_empty() {
         crate::candies::find(m, format == PixelFormat::Rgb, params)?
     } else {
-        run_hsv(m, format, params, want_debug)?
+        let (k, r) = run_hsv(m, format, params, want_debug)?;
+        let size = CandySize {
+            diameter_px: (params.candy_area_px > 0.0)
+                .then(|| (4.0 * params.candy_area_px / std::f64::consts::PI).sqrt()),
+            from_pose: params.candy_area_px > 0.0,
+        };
+        (k, r, size)
     };
     let mut blobs = Vec::with_capacity(kept.len());
     for f in &kept {
@@ -980,11 +1024,11 @@ fn run(
         b.group = u32::try_from(g).unwrap_or(u32::MAX);
     }
     let debug = if want_debug {
-        Some(draw_debug(m, format, &kept, rejected, &blobs)?)
+        Some(draw_debug(m, format, &kept, rejected, &blobs, size)?)
     } else {
         None
     };
-    Ok((blobs, debug))
+    Ok((blobs, debug, size))
 }
 
 /// The HSV-band path: candies and rejected outlines.
@@ -1092,6 +1136,7 @@ fn draw_debug(
     kept: &[Found],
     rejected: Vec<Vector<Point>>,
     blobs: &[Blob],
+    size: CandySize,
 ) -> Result<Mat> {
     let mut d = Mat::default();
     if format == PixelFormat::Rgb {
@@ -1120,6 +1165,32 @@ fn draw_debug(
             2,
             imgproc::LINE_8,
             false,
+        )?;
+    }
+    // The candy size, top left, with a circle of that diameter.
+    if let Some(dia) = size.diameter_px {
+        let from = if size.from_pose { "pose" } else { "image" };
+        imgproc::put_text(
+            &mut d,
+            &format!("candy diameter {dia:.1} px ({from})"),
+            Point::new(8, 24),
+            imgproc::FONT_HERSHEY_SIMPLEX,
+            0.7,
+            Scalar::new(255.0, 0.0, 255.0, 0.0),
+            2,
+            imgproc::LINE_8,
+            false,
+        )?;
+        #[allow(clippy::cast_possible_truncation, reason = "a candy's size in px")]
+        let r = (0.5 * dia).round().clamp(1.0, 10_000.0) as i32;
+        imgproc::circle(
+            &mut d,
+            Point::new(8 + r, 36 + r),
+            r,
+            Scalar::new(255.0, 0.0, 255.0, 0.0),
+            2,
+            imgproc::LINE_8,
+            0,
         )?;
     }
     Ok(d)

@@ -160,6 +160,48 @@ impl<'a> ImageView<'a> {
     }
 }
 
+/// `image` resampled by `factor` (pixel areas averaged when shrinking, bilinear when
+/// enlarging), in its own channel order: the same scene at another resolution.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for a factor that is not finite and positive or that
+/// leaves no pixel (or more than 2^28).
+pub fn resized(image: &ImageView<'_>, factor: f64) -> Result<Image> {
+    #[allow(clippy::cast_precision_loss, reason = "image sizes")]
+    let (w, h) = (
+        (image.width() as f64 * factor).round(),
+        (image.height() as f64 * factor).round(),
+    );
+    if !factor.is_finite() || factor <= 0.0 || w < 1.0 || h < 1.0 || w * h > f64::from(1u32 << 28) {
+        return Err(Error::InvalidParameter {
+            what: "resize factor",
+            value: format!("{factor}"),
+            hint: "a positive factor that leaves 1..2^28 pixels, e.g. 0.5 or 2",
+        });
+    }
+    let format = image.format();
+    image.with_mat(|m| {
+        let mut out = Mat::default();
+        let interp = if factor < 1.0 {
+            opencv::imgproc::INTER_AREA
+        } else {
+            opencv::imgproc::INTER_LINEAR
+        };
+        #[allow(clippy::cast_possible_truncation, reason = "checked above")]
+        opencv::imgproc::resize(
+            m,
+            &mut out,
+            cvcore::Size::new(w as i32, h as i32),
+            0.0,
+            0.0,
+            interp,
+        )?;
+        let mut img = Image::from_mat(&out)?;
+        img.format = format;
+        Ok(img)
+    })
+}
+
 /// An owned, tightly packed 8-bit image (stride = width * channels).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Image {
