@@ -129,7 +129,7 @@ fn scaled(
             let long = f64::from(m.cols().max(m.rows()));
             let w1 = window_px(long * FIRST_WINDOW_OF_LONG_SIDE);
             let (l, b) = classify(m, lut, w1, params.normalise_light, rgb)?;
-            let d = diameter_from_labels(&l, m.cols(), m.rows(), params.model.classes.len())?;
+            let d = diameter_from_labels(&l, m.cols(), m.rows())?;
             let Some(d) = d else {
                 let size = CandySize {
                     diameter_px: None,
@@ -141,9 +141,6 @@ fn scaled(
             d
         }
     };
-    if std::env::var_os("ARM_DEBUG_FIRST_D").is_some() {
-        eprintln!("first d {d:.2}");
-    }
     let f = d / params.reference_diameter_px;
     let len = Lengths {
         window: window_px(f64::from(params.light_window_px) * f),
@@ -189,7 +186,9 @@ fn odd_px(v: f64) -> u32 {
 }
 
 /// The candy diameter of a classified image, px, from the distance transform of its
-/// candy-coloured regions (each colour's regions filled, holes such as logos included):
+/// candy-coloured regions (the pixels of any candy colour, so that a candy whose dark
+/// side reads as another colour stays whole; regions filled, holes such as logos
+/// included):
 /// a disc of radius r has its distance-transform peak of height r at its centre, and a
 /// candy in a row or a packed group still has one of about r (its nearest background is
 /// to the side), so the median height of the peaks is the radius. The peaks are local
@@ -197,34 +196,29 @@ fn odd_px(v: f64) -> u32 {
 /// is first guessed from the median distance of all region pixels (r (1 - 1/sqrt 2) for
 /// a disc), then refined twice by the peaks themselves. Nothing in it is in px, so it
 /// scales with the image; specks and fragments count little because the median is taken
-/// over pixels first and over peaks of at least half a candy's radius then. `None`
-/// without any candy-coloured pixel.
-fn diameter_from_labels(labels: &[u8], w: i32, h: i32, classes: usize) -> Result<Option<f64>> {
-    let label_mat = Mat::from_slice(labels)?.reshape(1, h)?.try_clone()?;
-    let mut all = Mat::new_rows_cols_with_default(h, w, cvcore::CV_32FC1, Scalar::all(0.0))?;
-    for i in 0..classes {
-        let mask = label_mask(&label_mat, i + 1)?;
-        if cvcore::count_non_zero(&mask)? == 0 {
-            continue;
-        }
-        let cs = contours_of(&mask, Point::new(0, 0))?;
-        let mut filled = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
-        imgproc::draw_contours(
-            &mut filled,
-            &cs,
-            -1,
-            Scalar::all(255.0),
-            imgproc::FILLED,
-            imgproc::LINE_8,
-            &cvcore::no_array(),
-            i32::MAX,
-            Point::new(0, 0),
-        )?;
-        let mut dt = Mat::default();
-        imgproc::distance_transform(&filled, &mut dt, imgproc::DIST_L2, 5, cvcore::CV_32F)?;
-        let src = std::mem::take(&mut all);
-        cvcore::max(&src, &dt, &mut all)?;
-    }
+/// over pixels first and then over the peaks of at least half a radius, each weighted by
+/// the area of its disc. `None` without any candy-coloured pixel.
+fn diameter_from_labels(labels: &[u8], w: i32, h: i32) -> Result<Option<f64>> {
+    let fg: Vec<u8> = labels
+        .iter()
+        .map(|&l| if l == 0 { 0 } else { 255 })
+        .collect();
+    let mask = Mat::from_slice(&fg)?.reshape(1, h)?.try_clone()?;
+    let cs = contours_of(&mask, Point::new(0, 0))?;
+    let mut filled = Mat::new_rows_cols_with_default(h, w, cvcore::CV_8UC1, Scalar::all(0.0))?;
+    imgproc::draw_contours(
+        &mut filled,
+        &cs,
+        -1,
+        Scalar::all(255.0),
+        imgproc::FILLED,
+        imgproc::LINE_8,
+        &cvcore::no_array(),
+        i32::MAX,
+        Point::new(0, 0),
+    )?;
+    let mut all = Mat::default();
+    imgproc::distance_transform(&filled, &mut all, imgproc::DIST_L2, 5, cvcore::CV_32F)?;
     let mut vals = Vec::new();
     for y in 0..h {
         vals.extend(

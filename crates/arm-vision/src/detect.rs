@@ -44,11 +44,12 @@ pub struct HsvRange {
 /// a candy is about 30 px across in the course's photos; OpenCV's time grows with it.
 pub const MAX_SHADOW_BLUR_PX: f64 = 25.0;
 /// The candy diameter, px, of the development photos (`shared/photos/skittles`, 1024 x
-/// 768): the median over the 100 photos of the diameter [`crate::candies`] estimates from
-/// each. The model path's lengths in px (`light_window_px` 136, `open_px` 5,
+/// 768): the median over the 100 photos of the first estimate of the diameter (from the
+/// distance transform of the candy-coloured regions, see `candies::diameter_from_labels`;
+/// quartiles 62.7 and 65.9). The model path's lengths in px (`light_window_px` 136, `open_px` 5,
 /// `min_area_px` 300, `shadow_blur_px` 1.5) were chosen on those photos, so they hold at
 /// this diameter and are scaled from it (a measurement, not a choice).
-pub const REFERENCE_DIAMETER_PX: f64 = 61.5;
+pub const REFERENCE_DIAMETER_PX: f64 = 64.3;
 
 /// Everything the detector can be tuned with. Serialisable, so users keep their own
 /// lighting's thresholds in a file.

@@ -107,3 +107,61 @@ fn red_candies_of_the_photos_are_red_and_split() {
     // The reds lie in columns of touching candies: most come from split groups.
     assert!(split >= 100, "only {split} reds came from split groups");
 }
+
+/// Per-colour counts of `img` with every colour of the lab model.
+fn counts(img: &arm_vision::Image) -> (Vec<usize>, f64) {
+    let (blobs, size, _) = arm_vision::detect::detect_sized(
+        &img.view().unwrap(),
+        &DetectorParams::all_colours(),
+        false,
+    )
+    .unwrap();
+    let n = CandyColour::ALL
+        .iter()
+        .map(|c| blobs.iter().filter(|b| b.colour == Some(*c)).count())
+        .collect();
+    (n, size.diameter_px.unwrap_or(0.0))
+}
+
+/// Issue 21: every length is a multiple of the candy diameter estimated from the image,
+/// so the same photo at half and at twice the resolution gives the same counts (the
+/// issue's goal: on at least 95 % of the photos), and the estimated diameter scales
+/// with it.
+#[test]
+fn the_same_photo_at_half_and_twice_the_size_gives_the_same_counts() {
+    let dir = shared_dir().join("photos/skittles");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "jpg"))
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 24);
+    let same = |f: f64| {
+        let mut same = 0;
+        for p in &names {
+            let img = load_image(p).unwrap();
+            let (want, d) = counts(&img);
+            assert!(want.iter().sum::<usize>() > 20, "{}: {want:?}", p.display());
+            let s = arm_vision::image::resized(&img.view().unwrap(), f).unwrap();
+            let (got, ds) = counts(&s);
+            if got == want {
+                same += 1;
+            } else {
+                eprintln!("{} at {f}x: {got:?}, at 1x {want:?}", p.display());
+            }
+            assert!(
+                (ds / (f * d) - 1.0).abs() < 0.15,
+                "{} at {f}x: diameter {ds} px, {d} px at 1x",
+                p.display()
+            );
+        }
+        same
+    };
+    let (half, twice) = std::thread::scope(|s| {
+        let h = s.spawn(|| same(0.5));
+        (h.join().unwrap(), same(2.0))
+    });
+    assert!(half >= 23, "same counts at 0.5x on {half} of 24");
+    assert!(twice >= 23, "same counts at 2x on {twice} of 24");
+}
