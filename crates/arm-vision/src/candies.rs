@@ -97,6 +97,12 @@ struct Lengths {
 /// on the resolution; the lengths of the detection proper then scale with the candy.
 const FIRST_WINDOW_OF_LONG_SIDE: f64 = 136.0 / 1024.0;
 
+/// The smallest candy diameter the estimate may give, px: a choice of resolution, not
+/// of photos. Below it the opening (5 px at 64 px) is under a pixel and the shadow lines
+/// between touching candies vanish, and a noisy frame would make every speck a region
+/// (thousands of them, each split and checked: slow for nothing).
+const MIN_DIAMETER_PX: f64 = 16.0;
+
 /// The lengths scaled to the candy size (see `DetectorParams::reference_diameter_px`),
 /// the first estimate of that size, and the classified image (labels, brightness).
 #[allow(clippy::type_complexity, reason = "internal")]
@@ -138,7 +144,7 @@ fn scaled(
                 return Ok((as_given, size, l, b));
             };
             first = Some((w1, l, b));
-            d
+            d.max(MIN_DIAMETER_PX)
         }
     };
     let f = d / params.reference_diameter_px;
