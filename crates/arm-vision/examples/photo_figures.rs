@@ -20,9 +20,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let scale: f64 = args.get(2).map_or(Ok(1.0), |s| s.parse())?;
     let mut params = DetectorParams::all_colours();
-    if std::env::var_os("ARM_UNSCALED").is_some() {
-        params.reference_diameter_px = 0.0;
-    }
+    params.reference_diameter_px = if std::env::var_os("ARM_UNSCALED").is_some() {
+        0.0
+    } else {
+        arm_vision::detect::REFERENCE_DIAMETER_PX
+    };
     if let Some(p) = args.get(3).filter(|p| *p != "-") {
         let mut palette = Vec::new();
         for name in p.split(',') {

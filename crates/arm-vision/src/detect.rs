@@ -146,7 +146,8 @@ impl DetectorParams {
             normalise_light: true,
             light_window_px: 136,
             candy_area_px: 0.0,
-            reference_diameter_px: REFERENCE_DIAMETER_PX,
+            // Scaling is opt-in until the crash on random frames (issue 21) is found.
+            reference_diameter_px: 0.0,
             peak_separation: 1.5,
             shadow_blur_px: 1.5,
             split_area: 1.5,
