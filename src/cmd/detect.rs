@@ -11,7 +11,9 @@ use anyhow::{Context, Result, bail};
 use arm_core::{Joints, forward};
 use arm_vision::camera::{CANDY_CENTRE_HEIGHT_M, Intrinsics, pixels_to_plane};
 use arm_vision::colour::{CandyColour, ColourModel};
-use arm_vision::detect::{Blob, CandySize, DetectorParams, candy_area_px, detect, detect_sized};
+use arm_vision::detect::{
+    Blob, CandySize, DetectorParams, Method, candy_area_px, detect, detect_sized,
+};
 use arm_vision::image::{load_image, save_image};
 use clap::Args;
 use serde::Serialize;
@@ -34,6 +36,11 @@ pub struct DetectArgs {
     /// lime to green). Without it every class of the model is possible.
     #[arg(long, value_name = "COLOURS", value_delimiter = ',')]
     pub palette: Option<Vec<String>>,
+    /// The detector: `paper` (candies on white paper; the default) or `any-surface` (the
+    /// table's colour and light estimated from the photo, every length a multiple of the
+    /// candy diameter: other tables, light and camera heights).
+    #[arg(long, value_name = "METHOD")]
+    pub method: Option<String>,
     /// Colour model file (JSON or TOML with `background_bgr` and `classes`, as
     /// `ColourModel` serialises) instead of the built-in lab model.
     #[arg(long, value_name = "FILE")]
@@ -110,21 +117,29 @@ fn params_of(a: &DetectArgs) -> Result<DetectorParams> {
         params.model = ColourModel::load(m)?;
     }
     if let Some(names) = &a.palette {
-        let mut palette = Vec::with_capacity(names.len());
+        params.palette.clear();
         for name in names {
             match CandyColour::from_name(name.trim()) {
-                Some(c) => palette.push(c),
+                Some(c) if params.model.index_of(c).is_some() => params.palette.push(c),
+                Some(_) => bail!("--palette: the colour model has no {name:?} class"),
                 None => bail!(
                     "--palette: {name:?} is no colour: list some of red, orange, yellow, green, blue, pink, purple, brown"
                 ),
             }
         }
-        params.model = params.model.restricted(&palette)?;
+    }
+    if let Some(m) = &a.method {
+        params.method = match Method::from_name(m) {
+            Some(m) => m,
+            None => bail!(
+                "--method {m:?}: use paper (candies on white paper, the default) or any-surface (any table, light and scale)"
+            ),
+        };
     }
     params.colours = match a.colour.as_str() {
         "all" => Vec::new(),
         name => match CandyColour::from_name(name) {
-            Some(c) if params.model.index_of(c).is_some() => vec![c],
+            Some(c) if params.palette.is_empty() || params.palette.contains(&c) => vec![c],
             Some(_) => {
                 bail!("--colour {name:?} is not in the --palette: add it there or pick another")
             }

@@ -25,12 +25,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         arm_vision::detect::REFERENCE_DIAMETER_PX
     };
+    if let Some(m) = std::env::var_os("ARM_METHOD") {
+        params.method = arm_vision::detect::Method::from_name(&m.to_string_lossy())
+            .ok_or("ARM_METHOD: paper or any-surface")?;
+    }
     if let Some(p) = args.get(3).filter(|p| *p != "-") {
         let mut palette = Vec::new();
         for name in p.split(',') {
             palette.push(CandyColour::from_name(name).ok_or(format!("colour {name}?"))?);
         }
-        params.model = params.model.restricted(&palette)?;
+        params.palette = palette;
     }
     let labels: Labels = serde_json::from_str(&std::fs::read_to_string(dir.join("labels.json"))?)?;
     let (mut red_exact, mut within, mut marpe, mut n) = (0, 0, 0.0, 0);

@@ -116,6 +116,38 @@ pub struct DetectorParams {
     /// Compute the exact mask only around places a 4x subsampled frame flags (same
     /// result, several times faster on a sparse table; needs `open_px >= 5`).
     pub coarse_to_fine: bool,
+    /// Which colour-model detector runs (when `bands` is empty): `paper` (white paper,
+    /// the lengths of these settings) or `any-surface` (the table's colour and light
+    /// estimated from the photo, every length a multiple of the candy diameter;
+    /// [`crate::surface`]).
+    pub method: Method,
+    /// The colours present (with the model; empty = every class): the model keeps only
+    /// these classes and every candy is given the nearest of them (pink to red, lime to
+    /// green; [`ColourModel::restricted`]).
+    pub palette: Vec<CandyColour>,
+}
+
+/// The colour-model detector of [`DetectorParams::method`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Candies on white paper, lengths in px at `reference_diameter_px`.
+    #[default]
+    Paper,
+    /// Candies on any surface, in any light, at any scale.
+    AnySurface,
+}
+
+impl Method {
+    /// The method of a name (`paper`, `any-surface`).
+    #[must_use]
+    pub fn from_name(name: &str) -> Option<Method> {
+        match name {
+            "paper" => Some(Method::Paper),
+            "any-surface" => Some(Method::AnySurface),
+            _ => None,
+        }
+    }
 }
 
 impl Default for DetectorParams {
@@ -196,6 +228,8 @@ impl DetectorParams {
             split_below_convexity: 0.93,
             split_core_fraction: 0.5,
             coarse_to_fine: true,
+            method: Method::Paper,
+            palette: Vec::new(),
         }
     }
 
@@ -226,6 +260,17 @@ impl DetectorParams {
         let bad = |what, value: String, hint| Err(Error::InvalidParameter { what, value, hint });
         if self.bands.is_empty() {
             self.model.validate()?;
+        }
+        if let Some(c) = self
+            .colours
+            .iter()
+            .find(|c| !self.palette.is_empty() && !self.palette.contains(c))
+        {
+            return bad(
+                "colours",
+                c.name().to_string(),
+                "a colour to report must be in the palette: add it there or report another",
+            );
         }
         if self.light_window_px < 16 || self.light_window_px > 4096 {
             return bad(
@@ -982,7 +1027,36 @@ fn run(
 ) -> Result<(Vec<Blob>, Option<Mat>, CandySize)> {
     check_input(m, format)?;
     params.validate()?;
-    let (kept, rejected, size) = if params.bands.is_empty() {
+    let restricted;
+    let params = if params.palette.is_empty() || !params.bands.is_empty() {
+        params
+    } else {
+        // The paper detector merges the other classes into the palette's (its background
+        // decision rests on them); the any-surface one decides candy or table first, so
+        // only the palette's classes compete.
+        let model = if params.method == Method::AnySurface {
+            let mut m = params.model.restricted(&params.palette)?;
+            m.classes = params
+                .model
+                .classes
+                .iter()
+                .filter(|c| params.palette.contains(&c.colour))
+                .cloned()
+                .collect();
+            m
+        } else {
+            params.model.restricted(&params.palette)?
+        };
+        restricted = DetectorParams {
+            model,
+            palette: Vec::new(),
+            ..params.clone()
+        };
+        &restricted
+    };
+    let (kept, rejected, size) = if params.bands.is_empty() && params.method == Method::AnySurface {
+        crate::surface::find(m, format == PixelFormat::Rgb, params)?
+    } else if params.bands.is_empty() {
         crate::candies::find(m, format == PixelFormat::Rgb, params)?
     } else {
         let (k, r) = run_hsv(m, format, params, want_debug)?;

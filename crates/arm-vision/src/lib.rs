@@ -43,6 +43,7 @@ pub mod error;
 pub mod image;
 pub mod marks;
 pub mod scene;
+pub mod surface;
 
 pub use camera::{CANDY_CENTRE_HEIGHT_M, Intrinsics, Ray, Triangulated};
 pub use colour::{CandyColour, ColourModel};

@@ -8,3 +8,4 @@ mod detection;
 mod geometry;
 mod photos;
 mod statistics;
+mod surfaces;
