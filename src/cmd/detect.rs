@@ -483,6 +483,7 @@ mod tests {
             image: Some(path.clone()),
             colour: "red".into(),
             palette: None,
+            method: None,
             colour_model: None,
             eval: None,
             json: true,

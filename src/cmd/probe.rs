@@ -22,6 +22,10 @@ pub struct ProbeArgs {
     /// Number of candies in the scene [default: 20].
     #[arg(long)]
     pub candies: Option<usize>,
+    /// The candy detector: paper (white paper, the default) or any-surface (any table,
+    /// light and camera height).
+    #[arg(long, value_name = "METHOD")]
+    pub detector: Option<String>,
     /// Write the camera images with detections and a map of the touches here.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
@@ -62,6 +66,13 @@ impl ProbeArgs {
         }
         if let Some(c) = self.candies {
             t.candies = c;
+        }
+        if let Some(d) = &self.detector {
+            t.detector = arm_vision::detect::Method::from_name(d).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "detector (--detector) {d:?}: use paper (white paper) or any-surface (any table, light and height)"
+                )
+            })?;
         }
         t.validate()
     }

@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use arm_core::ik::{TipTarget, ik_closest};
 use arm_core::{ArmModel, Joints, Pose, forward};
 use arm_vision::camera::{CANDY_CENTRE_HEIGHT_M, pixels_to_plane, world_to_pixels};
-use arm_vision::detect::{Blob, DetectorParams, candy_area_px, detect};
+use arm_vision::detect::{Blob, DetectorParams, Method, candy_area_px, detect};
 use arm_vision::scene::{Candy, CandyColour, SceneConfig, render_scene};
 use arm_vision::{Image, Intrinsics, PixelFormat};
 use nalgebra::{Point2, Point3, Vector3};
@@ -81,6 +81,9 @@ pub struct ProbeTask {
     pub approach: f64,
     /// Time held at each view and each touch before measuring, s.
     pub hold: f64,
+    /// The candy detector: `paper` (white paper) or `any-surface` (any table and light);
+    /// the candy size comes from the camera pose either way.
+    pub detector: Method,
 }
 
 impl Default for ProbeTask {
@@ -94,6 +97,7 @@ impl Default for ProbeTask {
             camera_height: 0.150,
             approach: 0.030,
             hold: 0.3,
+            detector: Method::Paper,
         }
     }
 }
@@ -678,6 +682,7 @@ fn look(
     let params = DetectorParams {
         candy_area_px: candy_area_px(&eyes.intr, &camera, task.table_z, CANDY_DIAMETER_M)
             .with_context(|| format!("view {} does not see the table", k + 1))?,
+        method: task.detector,
         ..DetectorParams::red()
     };
     let blobs = detect(&image.view()?, &params)

@@ -294,6 +294,21 @@ fn probe_touches_every_red_candy() {
     assert_eq!(&img.data[..2], &[0xFF, 0xD8]);
 }
 
+/// The any-surface detector (issue 21) in the probe: the size from the camera pose, every
+/// red touched once, none wrong, over a few scenes.
+#[test]
+fn probe_with_the_any_surface_detector_touches_every_red() {
+    for seed in [5u64, 21, 33] {
+        let r = probe_json(seed, &["--candies", "14", "--detector", "any-surface"]);
+        let reds = r["reds"].as_u64().unwrap();
+        assert_eq!(hits(&r), reds, "seed {seed}: {r:#}");
+        assert_eq!(r["wrong"], 0, "seed {seed}");
+        assert!(r["missed"].as_array().unwrap().is_empty(), "seed {seed}");
+    }
+    let err = stderr_fail(&["probe", "--fast", "--detector", "hsv"]);
+    assert!(err.contains("detector (--detector)"), "{err}");
+}
+
 #[test]
 fn probe_touches_touching_reds_once_each_over_ten_seeds() {
     // The scene puts most reds in touching rows of up to four.

@@ -163,3 +163,25 @@ def test_detect_reports_every_colour_and_group(view):
     errors = {n: sum(c == n for c in det["colour"]) - inside.count(n) for n in names}
     assert sum(abs(e) for e in errors.values()) <= 1, errors
     assert sum(c in names for c in det["colour"]) >= len(inside) - 1
+
+
+def test_the_any_surface_detector_and_a_palette_from_python(view):
+    img, candies = ac.render_scene(view, seed=3)
+    truth = np.array([c for name, c in candies if name == "red"])
+    px = ac.project(truth, view)
+    visible = truth[(px[:, 0] > 20) & (px[:, 0] < 1260) & (px[:, 1] > 20) & (px[:, 1] < 940)]
+    det = ac.detect(img, params={"method": "any-surface"})
+    found = ac.back_project(det["centroid"], view, plane_z=float(truth[0, 2]))
+    assert len(found) == len(visible) > 0
+    for p in visible:
+        assert np.min(np.linalg.norm(found - p, axis=1)) < 2e-3
+    # With a palette every candy takes one of its colours.
+    det = ac.detect(img, params={"method": "any-surface", "colours": [], "palette": ["red", "green"]})
+    assert set(det["colour"]) <= {"red", "green"} and len(det["colour"]) > len(found)
+    for bad, words in [
+        ({"method": "magic"}, "unknown variant `magic`"),
+        ({"palette": ["red"], "colours": ["green"]}, "colours"),
+    ]:
+        with pytest.raises(ValueError, match="^params: ") as e:
+            ac.detect(img, params=bad)
+        assert words in str(e.value), str(e.value)
