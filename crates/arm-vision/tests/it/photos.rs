@@ -107,3 +107,90 @@ fn red_candies_of_the_photos_are_red_and_split() {
     // The reds lie in columns of touching candies: most come from split groups.
     assert!(split >= 100, "only {split} reds came from split groups");
 }
+
+/// Per-colour counts of `img` with every colour of the lab model.
+fn counts(img: &arm_vision::Image) -> (Vec<usize>, f64) {
+    let (blobs, size, _) = arm_vision::detect::detect_sized(
+        &img.view().unwrap(),
+        &DetectorParams::all_colours(),
+        false,
+    )
+    .unwrap();
+    let n = CandyColour::ALL
+        .iter()
+        .map(|c| blobs.iter().filter(|b| b.colour == Some(*c)).count())
+        .collect();
+    (n, size.diameter_px.unwrap_or(0.0))
+}
+
+/// The 24 photos of the top folder of `shared/photos/skittles`, sorted.
+fn top_photos() -> Vec<std::path::PathBuf> {
+    let dir = shared_dir().join("photos/skittles");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "jpg"))
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 24);
+    names
+}
+
+/// Issue 21: without a pose the candy diameter is estimated from the image, so it scales
+/// with the image: the same photo at half and at twice the resolution gives half and
+/// twice the diameter.
+#[test]
+#[ignore = "scaling is opt-in (reference_diameter_px) until the SIGSEGV on random frames is fixed"]
+fn the_estimated_candy_diameter_scales_with_the_photo() {
+    for p in top_photos().iter().step_by(4) {
+        let img = load_image(p).unwrap();
+        let (want, d) = counts(&img);
+        assert!(want.iter().sum::<usize>() > 20, "{}: {want:?}", p.display());
+        for f in [0.5, 2.0] {
+            let s = arm_vision::image::resized(&img.view().unwrap(), f).unwrap();
+            let (got, ds) = counts(&s);
+            assert!(
+                (ds / (f * d) - 1.0).abs() < 0.15,
+                "{} at {f}x: diameter {ds} px, {d} px at 1x",
+                p.display()
+            );
+            // The counts of each colour stay within one of the 1x counts.
+            for (g, w) in got.iter().zip(&want) {
+                assert!(
+                    g.abs_diff(*w) <= 1,
+                    "{} at {f}x: {got:?}, at 1x {want:?}",
+                    p.display()
+                );
+            }
+        }
+    }
+}
+
+/// Issue 21's goal, not met yet (see BENCHMARKS.md): the same photo at half and at twice
+/// the resolution gives the same counts on at least 95 % of the photos.
+#[test]
+#[ignore = "issue 21 goal not met yet: 19 of 24 at 0.5x, 15 of 24 at 2x"]
+fn the_same_photo_at_half_and_twice_the_size_gives_the_same_counts() {
+    let names = top_photos();
+    let same = |f: f64| {
+        let mut same = 0;
+        for p in &names {
+            let img = load_image(p).unwrap();
+            let (want, _) = counts(&img);
+            let s = arm_vision::image::resized(&img.view().unwrap(), f).unwrap();
+            let (got, _) = counts(&s);
+            if got == want {
+                same += 1;
+            } else {
+                eprintln!("{} at {f}x: {got:?}, at 1x {want:?}", p.display());
+            }
+        }
+        same
+    };
+    let (half, twice) = std::thread::scope(|s| {
+        let h = s.spawn(|| same(0.5));
+        (h.join().unwrap(), same(2.0))
+    });
+    assert!(half >= 23, "same counts at 0.5x on {half} of 24");
+    assert!(twice >= 23, "same counts at 2x on {twice} of 24");
+}
