@@ -400,11 +400,11 @@ const TASKS: &str = "move, circle, trace, rings";
 
 /// Run the task `name` (one of "move", "circle", "trace", "rings") as its `arm-cli`
 /// command runs it, on the simulated arm (or the arm on `port`) on the simulator's virtual
-/// clock, recording to the MCAP file `record` when given. `task` is a dict of the task's
+/// clock, recording to the MCAP file `record` when given (an existing file only with `overwrite`). `task` is a dict of the task's
 /// settings (the fields of its TOML file) or a TOML file's path; the default is the
 /// task's. Returns the task's report as a dict (the fields of `arm-cli NAME --json`).
 #[pyfunction]
-#[pyo3(signature = (name, *, task=None, record=None, port=None, calibration=None, protocol=1, model=None))]
+#[pyo3(signature = (name, *, task=None, record=None, overwrite=false, port=None, calibration=None, protocol=1, model=None))]
 #[allow(
     clippy::too_many_arguments,
     reason = "keyword arguments of the Python API"
@@ -414,13 +414,14 @@ pub fn run_task<'py>(
     name: &str,
     task: Option<&Bound<'py, PyAny>>,
     record: Option<String>,
+    overwrite: bool,
     port: Option<String>,
     calibration: Option<String>,
     protocol: u8,
     model: Option<&Bound<'py, PyArmModel>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let cmd = format!("armcore.run_task({name:?})");
-    let runner = Runner::new(model, record, port, calibration, protocol, &cmd)?;
+    let runner = Runner::new(model, record, overwrite, port, calibration, protocol, &cmd)?;
     match name {
         "move" => run_named::<arm::tasks::spec::MoveTask>(py, task, &runner),
         "circle" => run_named::<CircleTask>(py, task, &runner),

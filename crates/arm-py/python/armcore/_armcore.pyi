@@ -434,6 +434,7 @@ def run_task(
     *,
     task: Union[dict[str, object], str, os.PathLike[str], None] = None,
     record: Optional[str] = None,
+    overwrite: bool = False,
     port: Optional[str] = None,
     calibration: Optional[str] = None,
     protocol: int = 1,
