@@ -25,7 +25,7 @@ use crate::model_file;
 #[command(allow_negative_numbers = true)]
 pub struct DetectArgs {
     /// The photo (PNG, JPEG, ...).
-    #[arg(required_unless_present = "eval")]
+    #[arg(required_unless_present_any = ["eval", "learn"])]
     pub image: Option<PathBuf>,
     /// Colours to report: `red` (the default), `all`, or a colour name (orange, yellow,
     /// green, blue, pink, purple, brown).
@@ -49,6 +49,16 @@ pub struct DetectArgs {
     /// colour counts: `{"a.jpg": {"red": 3, "orange": 5, ...}}`).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["image", "q", "debug"])]
     pub eval: Option<PathBuf>,
+    /// Fit the colour model to a set-up from the photos of DIR and DIR/labels.json (counts
+    /// per colour, as --eval reads them) with the any-surface detector, write it to --out
+    /// and print the figures before and after on the half of the photos it was not fitted
+    /// on (then fitted on all of them for --out). Use it with --colour-model FILE
+    /// --method any-surface.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["image", "q", "debug", "eval"], requires = "out")]
+    pub learn: Option<PathBuf>,
+    /// The colour model file --learn writes (TOML; an existing file is refused).
+    #[arg(long, value_name = "FILE.toml", requires = "learn")]
+    pub out: Option<PathBuf>,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -212,6 +222,10 @@ fn detect_rows(a: &DetectArgs) -> Result<(arm_vision::Image, Vec<Row>, CandySize
 /// Unreadable image or settings files, bad joint angles, an image whose size differs
 /// from the intrinsics when a pose is given, rays that miss the table.
 pub fn run(a: &DetectArgs) -> Result<()> {
+    if let (Some(dir), Some(out)) = (&a.learn, &a.out) {
+        let text = learn(a, dir, out)?;
+        return emit(&text);
+    }
     if let Some(dir) = &a.eval {
         let text = evaluate(a, dir)?;
         return emit(&text);
@@ -324,21 +338,20 @@ struct EvalRow {
     counts: Vec<(CandyColour, usize, usize)>,
 }
 
-/// `--eval DIR`: every photo of `DIR/labels.json` detected with every colour; per photo
-/// the counted / labelled numbers, then the summary.
-fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
+/// Per-photo labels of a folder: `{"a.jpg": {"red": 3, ...}}` from DIR/labels.json.
+type LabelFile =
+    std::collections::BTreeMap<String, std::collections::BTreeMap<String, serde_json::Value>>;
+
+fn read_labels(dir: &std::path::Path) -> Result<LabelFile> {
     let lpath = dir.join("labels.json");
     let text =
         crate::files::read_text(&lpath, crate::files::MAX_SETTINGS_BYTES).with_context(|| {
             format!(
-                "cannot read {}: --eval needs DIR/labels.json",
+                "cannot read {}: --eval and --learn need DIR/labels.json",
                 lpath.display()
             )
         })?;
-    let labels: std::collections::BTreeMap<
-        String,
-        std::collections::BTreeMap<String, serde_json::Value>,
-    > = serde_json::from_str(&text).with_context(|| {
+    let labels: LabelFile = serde_json::from_str(&text).with_context(|| {
         format!(
             "{}: expected {{\"photo.jpg\": {{\"red\": 3, \"orange\": 5, ...}}, ...}}",
             lpath.display()
@@ -347,6 +360,139 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
     if labels.is_empty() {
         bail!("{} lists no photos", lpath.display());
     }
+    Ok(labels)
+}
+
+/// The labelled counts of one photo's entry (colours only; other keys are notes).
+fn counts_of(
+    lpath: &std::path::Path,
+    name: &str,
+    want: &std::collections::BTreeMap<String, serde_json::Value>,
+) -> Result<Vec<(CandyColour, usize)>> {
+    let mut out = Vec::new();
+    for (key, v) in want {
+        let Some(colour) = CandyColour::from_name(key) else {
+            continue;
+        };
+        let Some(n) = v.as_u64() else {
+            bail!(
+                "{}: {name}: {key} must be a count, got {v}",
+                lpath.display()
+            );
+        };
+        out.push((colour, usize::try_from(n).unwrap_or(usize::MAX)));
+    }
+    Ok(out)
+}
+
+/// `(red exact, photos with red, MARPE %)` of `params` on `names`.
+fn figures(
+    dir: &std::path::Path,
+    labels: &LabelFile,
+    names: &[&String],
+    params: &DetectorParams,
+) -> Result<(usize, usize, f64)> {
+    let lpath = dir.join("labels.json");
+    let (mut exact, mut reds, mut marpe, mut n) = (0, 0, 0.0, 0usize);
+    for name in names {
+        let img =
+            load_image(dir.join(name)).with_context(|| format!("photo {name} of the labels"))?;
+        let blobs =
+            detect(&img.view()?, params).with_context(|| format!("detection failed on {name}"))?;
+        let (mut err, mut total) = (0usize, 0usize);
+        for (c, want) in counts_of(&lpath, name, &labels[*name])? {
+            let got = blobs.iter().filter(|b| b.colour == Some(c)).count();
+            err += got.abs_diff(want);
+            total += want;
+            if c == CandyColour::Red {
+                reds += 1;
+                exact += usize::from(got == want);
+            }
+        }
+        if total > 0 {
+            #[allow(clippy::cast_precision_loss, reason = "counts")]
+            {
+                marpe += err as f64 / total as f64;
+            }
+            n += 1;
+        }
+    }
+    #[allow(clippy::cast_precision_loss, reason = "counts")]
+    let m = 100.0 * marpe / n.max(1) as f64;
+    Ok((exact, reds, m))
+}
+
+/// Runs `arm-cli detect --learn DIR --out FILE`: the report.
+fn learn(a: &DetectArgs, dir: &std::path::Path, out: &std::path::Path) -> Result<String> {
+    use arm_vision::learn::{Labelled, learn};
+    if out.exists() {
+        bail!(
+            "{} exists: --learn does not write over a file; remove it or choose another --out",
+            out.display()
+        );
+    }
+    let labels = read_labels(dir)?;
+    let lpath = dir.join("labels.json");
+    let mut params = params_of(a)?;
+    params.colours = Vec::new();
+    params.method = Method::AnySurface;
+    let names: Vec<&String> = labels.keys().collect();
+    let mut photos = Vec::with_capacity(names.len());
+    for name in &names {
+        let img =
+            load_image(dir.join(name)).with_context(|| format!("photo {name} of the labels"))?;
+        photos.push(Labelled {
+            candies: arm_vision::surface::candy_colours(&img.view()?, &params)
+                .with_context(|| format!("detection failed on {name}"))?,
+            counts: counts_of(&lpath, name, &labels[*name])?,
+        });
+    }
+    // Fitted on every second photo by name (from the first), measured on the others.
+    let fit: Vec<Labelled> = photos.iter().step_by(2).cloned().collect();
+    let held: Vec<&String> = names.iter().skip(1).step_by(2).copied().collect();
+    let mut text = String::new();
+    if !held.is_empty() {
+        let half = learn(&params.model, &fit)?;
+        let before = figures(dir, &labels, &held, &params)?;
+        let after = figures(
+            dir,
+            &labels,
+            &held,
+            &DetectorParams {
+                model: half,
+                ..params.clone()
+            },
+        )?;
+        writeln!(
+            text,
+            "fitted on {} photos, measured on the other {}: red exact {} of {} before, {} after; MARPE {:.1} % before, {:.1} % after",
+            fit.len(),
+            held.len(),
+            before.0,
+            before.1,
+            after.0,
+            before.2,
+            after.2
+        )?;
+    }
+    let model = learn(&params.model, &photos)?;
+    let toml = toml::to_string(&model).context("cannot write the colour model as TOML")?;
+    std::fs::write(out, toml).with_context(|| format!("cannot write {}", out.display()))?;
+    writeln!(
+        text,
+        "colour model fitted on all {} photos written to {} (use: arm-cli detect --method any-surface --colour-model {})",
+        photos.len(),
+        out.display(),
+        out.display()
+    )?;
+    Ok(text)
+}
+
+/// `--eval DIR`: every photo of `DIR/labels.json` detected with every colour; per photo
+/// the counted / labelled numbers, then the summary.
+fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
+    let labels = read_labels(dir)?;
+    let lpath = dir.join("labels.json");
     let mut params = params_of(a)?;
     params.colours = Vec::new();
     let mut rows = Vec::with_capacity(labels.len());
@@ -484,6 +630,8 @@ mod tests {
             colour: "red".into(),
             palette: None,
             method: None,
+            learn: None,
+            out: None,
             colour_model: None,
             eval: None,
             json: true,

@@ -330,6 +330,58 @@ fn probe_touches_touching_reds_once_each_over_ten_seeds() {
     }
 }
 
+/// `detect --learn` (issue 21): a colour model fitted to another set-up from counts alone
+/// does at least as well on the half it was not fitted on, is written once, and is used
+/// by `--colour-model`; `--eval --method any-surface` prints MARPE.
+#[test]
+fn detect_learn_fits_a_colour_model_that_holds_on_the_other_half() {
+    let dir = repo().join("../shared/photos/put-candies");
+    let d = tmp("learn");
+    let out = d.join("lab.toml");
+    let dirs = dir.to_str().unwrap();
+    let outs = out.to_str().unwrap();
+    let palette = "red,yellow,green,purple";
+    let text = stdout_ok(&[
+        "detect",
+        "--learn",
+        dirs,
+        "--out",
+        outs,
+        "--palette",
+        palette,
+    ]);
+    // "... red exact B of N before, A after; MARPE X % before, Y % after"
+    let nums: Vec<f64> = text
+        .lines()
+        .next()
+        .unwrap()
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let [_, _, before, n, after, m_before, m_after] = nums[..] else {
+        panic!("{text}");
+    };
+    assert!(n >= 9.0 && after >= before && m_after <= m_before, "{text}");
+    let err = stderr_fail(&["detect", "--learn", dirs, "--out", outs]);
+    assert!(err.contains("does not write over a file"), "{err}");
+    let eval = stdout_ok(&[
+        "detect",
+        "--eval",
+        dirs,
+        "--method",
+        "any-surface",
+        "--colour-model",
+        outs,
+        "--palette",
+        palette,
+    ]);
+    let last = eval.lines().last().unwrap();
+    assert!(
+        last.starts_with("19 photos: red count exact on ") && last.contains("MARPE"),
+        "{last}"
+    );
+}
+
 #[test]
 fn detect_eval_prints_the_counts_and_the_summary() {
     let dir = repo().join("../shared/photos/skittles");

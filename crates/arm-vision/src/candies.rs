@@ -58,6 +58,8 @@ pub(crate) struct Found {
     pub colour: Option<CandyColour>,
     pub group: u32,
     pub split_from: u32,
+    /// Its mean colour normalised against the table (the any-surface detector only).
+    pub table_bgr: Option<[f64; 3]>,
 }
 
 /// A connected region of one colour class.
@@ -365,6 +367,7 @@ pub(crate) fn find(
                 colour,
                 group: g as u32,
                 split_from: 1,
+                table_bgr: None,
             });
             continue;
         }
@@ -376,6 +379,7 @@ pub(crate) fn find(
                 colour,
                 group: g as u32,
                 split_from: n,
+                table_bgr: None,
             });
         }
     }

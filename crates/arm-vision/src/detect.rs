@@ -474,7 +474,7 @@ pub fn candy_area_px(
     Ok(std::f64::consts::PI / 4.0 * d_px * d_px)
 }
 
-fn check_input(m: &Mat, format: PixelFormat) -> Result<()> {
+pub(crate) fn check_input(m: &Mat, format: PixelFormat) -> Result<()> {
     if m.empty() || m.rows() <= 0 || m.cols() <= 0 {
         return Err(Error::EmptyImage {
             width: usize::try_from(m.cols()).unwrap_or(0),
@@ -1199,6 +1199,7 @@ fn run_hsv(
             colour: None,
             group: u32::try_from(region).unwrap_or(u32::MAX),
             split_from: n,
+            table_bgr: None,
         })
         .collect();
     Ok((found, rejected))

@@ -41,6 +41,7 @@ pub mod colour;
 pub mod detect;
 pub mod error;
 pub mod image;
+pub mod learn;
 pub mod marks;
 pub mod scene;
 pub mod surface;

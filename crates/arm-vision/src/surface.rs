@@ -429,7 +429,7 @@ fn diameter_of(mask: &Mat) -> Result<Option<f64>> {
     Ok(peaks.last().map(|v| 2.0 * f64::from(*v)))
 }
 
-fn chroma_feature(v: [f64; 3]) -> [f64; 4] {
+pub(crate) fn chroma_feature(v: [f64; 3]) -> [f64; 4] {
     let b = [
         v[0].max(0.0) + 1.0,
         v[1].max(0.0) + 1.0,
@@ -653,6 +653,7 @@ pub(crate) fn find(
                 }
             }
             let colour = params.model.classes.get(best.1).map(|c| c.colour);
+            let table_bgr = Some([sum[0] / cnt, sum[1] / cnt, sum[2] / cnt]);
             if !params.colours.is_empty() && !colour.is_some_and(|c| params.colours.contains(&c)) {
                 continue;
             }
@@ -664,6 +665,7 @@ pub(crate) fn find(
                 colour,
                 group: u32::try_from(g).unwrap_or(u32::MAX),
                 split_from,
+                table_bgr,
             });
         }
     }
@@ -826,4 +828,26 @@ fn part_shape(part: &[usize], wu: usize, back: f64) -> Result<Option<crate::dete
     out.centroid = nalgebra::Point2::new(sh.centroid.x * back, sh.centroid.y * back);
     out.area = sh.area * back * back;
     Ok(Some(out))
+}
+
+/// The colour of every candy the any-surface detector finds in `image` (every class of
+/// the model), normalised against the table (table = [`TABLE_LEVEL`]): what
+/// [`crate::learn::learn`] fits a colour model to.
+///
+/// # Errors
+/// As [`crate::detect::detect`].
+pub fn candy_colours(
+    image: &crate::image::ImageView<'_>,
+    params: &DetectorParams,
+) -> Result<Vec<[f64; 3]>> {
+    let mut p = params.clone();
+    p.colours = Vec::new();
+    p.method = crate::detect::Method::AnySurface;
+    p.validate()?;
+    let rgb = image.format() == crate::image::PixelFormat::Rgb;
+    image.with_mat(|m| {
+        crate::detect::check_input(m, image.format())?;
+        let (found, _, _) = find(m, rgb, &p)?;
+        Ok(found.iter().filter_map(|f| f.table_bgr).collect())
+    })
 }
