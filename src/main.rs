@@ -25,6 +25,8 @@ enum Command {
     Jacobian(arm::cmd::kin::JacobianArgs),
     /// Show the effective arm model or check a model file (TOML).
     Model(arm::cmd::model::ModelArgs),
+    /// Print a task's settings as a TOML file to start from (`task show circle > circle.toml`).
+    Task(arm::cmd::task::TaskArgs),
     /// Write the arm model as URDF (joints, limits, inertials, stylus tip and camera frames).
     Urdf(arm::cmd::urdf::UrdfArgs),
     /// Move the stylus tip to X Y Z (mm) with a pitch (rad), through IK and a quintic.
@@ -97,6 +99,7 @@ fn main() -> ExitCode {
         Command::Ik(a) => arm::cmd::kin::ik(&a),
         Command::Jacobian(a) => arm::cmd::kin::jacobian(&a),
         Command::Model(a) => arm::cmd::model::run(&a),
+        Command::Task(a) => arm::cmd::task::run(&a),
         Command::Urdf(a) => arm::cmd::urdf::run(&a),
         Command::Move(a) => arm::cmd::motion::run_move_cmd(&a),
         Command::Home(a) => arm::cmd::motion::run_home(&a),

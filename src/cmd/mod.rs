@@ -20,6 +20,7 @@ pub mod report;
 #[cfg(feature = "vision")]
 pub mod rings;
 pub mod setup;
+pub mod task;
 #[cfg(feature = "vision")]
 pub mod trace;
 pub mod urdf;

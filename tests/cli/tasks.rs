@@ -372,3 +372,51 @@ fn a_circle_through_the_table_is_refused_before_anything_moves() {
     // The same circle high above the table runs.
     ok(&["circle", "--centre-mm", "150", "0", "100", "--fast"]);
 }
+
+/// `task show NAME` (issue 24): the file it prints is every default setting; read back
+/// with `--task` it runs exactly as no file does, and a setting changed in it reaches
+/// the run; an unknown task name is refused with the list.
+#[test]
+fn task_show_writes_a_file_that_runs_as_the_defaults() {
+    let d = tmp("show");
+    for name in ["circle", "probe", "trace", "rings"] {
+        let text = ok(&["task", "show", name]);
+        assert!(text.starts_with("# The "), "{name}: {text}");
+        let file = d.join(format!("{name}.toml"));
+        std::fs::write(&file, &text).unwrap();
+        let with = ok(&[name, "--fast", "--json", "--task", file.to_str().unwrap()]);
+        let without = ok(&[name, "--fast", "--json"]);
+        fn strip(v: &mut serde_json::Value) {
+            // Wall-clock figures differ from run to run.
+            if let Some(o) = v.as_object_mut() {
+                o.retain(|k, _| !k.starts_with("wall") && k != "run_time_s");
+                o.values_mut().for_each(strip);
+            } else if let Some(a) = v.as_array_mut() {
+                a.iter_mut().for_each(strip);
+            }
+        }
+        let strip = |s: &str| -> serde_json::Value {
+            let mut v: serde_json::Value = serde_json::from_str(s).unwrap();
+            strip(&mut v);
+            v
+        };
+        assert!(
+            strip(&with) == strip(&without),
+            "{name}: --task with the shown file runs otherwise"
+        );
+    }
+    let circle = ok(&["task", "show", "circle"]).replace("knots = 5", "knots = 9");
+    let file = d.join("circle9.toml");
+    std::fs::write(&file, circle).unwrap();
+    let r: serde_json::Value = serde_json::from_str(&ok(&[
+        "circle",
+        "--fast",
+        "--json",
+        "--task",
+        file.to_str().unwrap(),
+    ]))
+    .unwrap();
+    assert!(r.to_string().contains("\"knots\":9"), "{r}");
+    let e = fails(&["task", "show", "circel"]);
+    assert!(e.contains("circle, probe, trace, rings"), "{e}");
+}
