@@ -163,7 +163,11 @@ impl CircleArgs {
     /// An unreadable or invalid task file; `--centre-mm` without three numbers.
     pub fn task(&self) -> Result<CircleTask> {
         let mut t = match &self.task {
-            Some(p) => CircleTask::load(p)?,
+            Some(p) => {
+                let t = CircleTask::load(p)?;
+                crate::tasks::spec::check_file(p, &t, |t| t.clone().validate().map(|_| ()))?;
+                t
+            }
             None => CircleTask::default(),
         };
         let g = &self.geometry;

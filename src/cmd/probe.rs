@@ -58,7 +58,11 @@ impl ProbeArgs {
     /// An unreadable or invalid task file or setting (naming the field).
     pub fn task(&self) -> Result<ProbeTask> {
         let mut t = match &self.task {
-            Some(p) => ProbeTask::load(p)?,
+            Some(p) => {
+                let t = ProbeTask::load(p)?;
+                crate::tasks::spec::check_file(p, &t, |t| t.validate().map(|_| ()))?;
+                t
+            }
             None => ProbeTask::default(),
         };
         if let Some(s) = self.seed {

@@ -267,6 +267,40 @@ fn run_samples(cfg: &PlanConfig) -> usize {
     (total * CONTROL_RATE_HZ).round() as usize + 1
 }
 
+/// Checks a task file's own settings before the command line's options are applied, so
+/// that an error names the file and its field, not the option (`knots = 1` in a file is
+/// the file's `knots`, not `--knots`).
+///
+/// # Errors
+/// `check`'s error, prefixed by the file and with the options' names taken out.
+pub fn check_file<T>(path: &Path, task: &T, check: impl FnOnce(&T) -> Result<()>) -> Result<()> {
+    check(task).map_err(|e| {
+        anyhow::anyhow!(
+            "task file {}: {}",
+            path.display(),
+            without_options(&format!("{e:#}"))
+        )
+    })
+}
+
+/// `msg` without its " (--option)" asides.
+fn without_options(msg: &str) -> String {
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(i) = rest.find(" (--") {
+        out.push_str(&rest[..i]);
+        match rest[i..].find(')') {
+            Some(j) => rest = &rest[i + j + 1..],
+            None => {
+                rest = &rest[i..];
+                break;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
 impl CircleTask {
     /// Read a circle task from a TOML file.
     ///
@@ -604,5 +638,30 @@ mod tests {
         // The metadata's text reads back as the same task.
         let v = t.clone().validate().unwrap();
         assert_eq!(toml::from_str::<CircleTask>(&v.to_toml()).unwrap(), t);
+    }
+
+    #[test]
+    fn a_file_error_names_the_field_not_the_option() {
+        assert_eq!(
+            without_options("knots (--knots): must be between 2 and 181, got 1"),
+            "knots: must be between 2 and 181, got 1"
+        );
+        assert_eq!(
+            without_options("a (--a) and b (--b-mm): x (--"),
+            "a and b: x (--"
+        );
+        let t = CircleTask {
+            knots: 1,
+            ..CircleTask::default()
+        };
+        let e = check_file(Path::new("c.toml"), &t, |t| {
+            t.clone().validate().map(|_| ())
+        })
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "task file c.toml: knots: must be between 2 and 181, got 1"
+        );
     }
 }

@@ -420,3 +420,24 @@ fn task_show_writes_a_file_that_runs_as_the_defaults() {
     let e = fails(&["task", "show", "circel"]);
     assert!(e.contains("circle, probe, trace, rings"), "{e}");
 }
+
+/// A bad setting in a task file is named as the file's field, not as an option; the same
+/// value given as an option names the option.
+#[test]
+fn a_bad_setting_in_a_task_file_names_the_file_and_its_field() {
+    let d = tmp("file-field");
+    let f = d.join("k1.toml");
+    std::fs::write(&f, "knots = 1\n").unwrap();
+    let e = fails(&["circle", "--fast", "--task", f.to_str().unwrap()]);
+    assert!(
+        e.contains("task file ") && e.contains("k1.toml: knots: must be"),
+        "{e}"
+    );
+    assert!(!e.contains("--knots"), "{e}");
+    let e = fails(&["circle", "--fast", "--knots", "1"]);
+    assert!(e.contains("knots (--knots)"), "{e}");
+    let p = d.join("p.toml");
+    std::fs::write(&p, "candies = 0\n").unwrap();
+    let e = fails(&["probe", "--fast", "--task", p.to_str().unwrap()]);
+    assert!(e.contains("p.toml: candies: must be"), "{e}");
+}
