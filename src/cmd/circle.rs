@@ -236,6 +236,10 @@ pub fn run(args: &CircleArgs) -> Result<()> {
     let spec = args.run.session.target.spec();
     let out = args.outputs();
     let run = !args.run.no_run;
+    if run {
+        // The arm's port and calibration before 87 lines of plan.
+        crate::tasks::target::preflight(&spec)?;
+    }
     if args.json {
         let summary = plots_and_run(&model, &task, &spec, &out, run, true)?;
         println!(

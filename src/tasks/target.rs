@@ -239,6 +239,24 @@ fn eeprom<T: Transport>(arm: &mut Arm<T>, write: bool) -> Result<()> {
     Ok(())
 }
 
+/// What can be checked of the arm `spec` names before anything is planned or printed:
+/// its calibration file reads, and its port exists (the real opening comes later, with
+/// the run).
+///
+/// # Errors
+/// A calibration that cannot be used; a port that does not exist.
+pub fn preflight(spec: &TargetSpec) -> Result<()> {
+    calibration(spec)?;
+    if let Some(port) = &spec.port {
+        if !std::path::Path::new(port).exists() {
+            anyhow::bail!(
+                "cannot open the arm on {port}: no such device; check the path (ls /dev/ttyUSB* /dev/ttyACM*) and the cable, or leave out --port for the simulated arm"
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Open the arm `spec` names and turn its torque on (holding where it is).
 ///
 /// # Errors

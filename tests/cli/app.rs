@@ -16,6 +16,30 @@ pub fn tmp(name: &str) -> PathBuf {
 }
 
 /// Run `arm-cli`, require success, return its stdout.
+/// A missing port or calibration is reported before the plan is printed (issue 24: it
+/// came after 87 lines of tables); `--no-run` still prints the plan without an arm.
+#[test]
+fn circle_checks_the_arm_before_printing_its_plan() {
+    for extra in [
+        &["--port", "/dev/arm-cli-no-such-port"][..],
+        &["--calibration", "/nonexistent/arm-cli-cal.toml"][..],
+    ] {
+        let mut args = vec!["circle"];
+        args.extend_from_slice(extra);
+        let out = arm_cli(&args);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(
+            out.stdout.is_empty(),
+            "{args:?} printed {} bytes first",
+            out.stdout.len()
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("cannot"), "{err}");
+    }
+    let plan = stdout_ok(&["circle", "--port", "/dev/arm-cli-no-such-port", "--no-run"]);
+    assert!(plan.contains("Problem 3"), "{plan}");
+}
+
 pub fn stdout_ok(args: &[&str]) -> String {
     let out = arm_cli(args);
     assert!(
