@@ -1,6 +1,7 @@
 //! End-to-end tests of the `arm-cli` binary (one test binary, modules below).
 
 mod app;
+mod docs;
 mod hostile;
 mod kinematics;
 mod marks;
