@@ -91,6 +91,28 @@ impl SessionArgs {
             live: self.live.live.clone(),
         }
     }
+
+    /// Runs `task` on the arm of these arguments with the model file `model` (the
+    /// built-in arm without one), then prints the report as JSON or with `print`.
+    ///
+    /// # Errors
+    /// A model file that cannot be used; as [`crate::session::run_task`].
+    pub fn run_and_print<T: crate::session::Task>(
+        &self,
+        task: &T,
+        model: Option<&std::path::Path>,
+        json: bool,
+        print: impl FnOnce(&T::Output),
+    ) -> Result<()> {
+        let model = crate::model_file::load_model(model)?;
+        let r = crate::session::run_task(&model, task, &self.target.spec(), &self.outputs(None))?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            print(&r);
+        }
+        Ok(())
+    }
 }
 
 /// Which arm a bench command works on: a profile, a calibration file, or the course arm of a

@@ -385,44 +385,70 @@ fn counts_of(
     Ok(out)
 }
 
-/// `(red exact, photos with red, MARPE %)` of `params` on `names`.
-fn figures(
-    dir: &std::path::Path,
-    labels: &LabelFile,
-    names: &[&String],
+/// One photo's counted and labelled candies.
+fn eval_row(
+    name: &str,
+    img: &arm_vision::Image,
+    want: &[(CandyColour, usize)],
     params: &DetectorParams,
-) -> Result<(usize, usize, f64)> {
-    let lpath = dir.join("labels.json");
-    let (mut exact, mut reds, mut marpe, mut n) = (0, 0, 0.0, 0usize);
-    for name in names {
-        let img =
-            load_image(dir.join(name)).with_context(|| format!("photo {name} of the labels"))?;
-        let blobs =
-            detect(&img.view()?, params).with_context(|| format!("detection failed on {name}"))?;
-        let (mut err, mut total) = (0usize, 0usize);
-        for (c, want) in counts_of(&lpath, name, &labels[*name])? {
-            let got = blobs.iter().filter(|b| b.colour == Some(c)).count();
-            err += got.abs_diff(want);
-            total += want;
-            if c == CandyColour::Red {
-                reds += 1;
-                exact += usize::from(got == want);
+) -> Result<EvalRow> {
+    let blobs =
+        detect(&img.view()?, params).with_context(|| format!("detection failed on {name}"))?;
+    let counts = want
+        .iter()
+        .map(|&(c, n)| (c, blobs.iter().filter(|b| b.colour == Some(c)).count(), n))
+        .collect();
+    Ok(EvalRow {
+        photo: name.to_owned(),
+        counts,
+    })
+}
+
+/// The figures of some photos' rows.
+#[derive(Debug, Default)]
+struct Summary {
+    photos: usize,
+    red_n: usize,
+    red_exact: usize,
+    within: usize,
+    /// MARPE (the score of the course whose photos are in shared/photos/put-candies): per
+    /// photo the sum of the absolute count errors over its labelled colours divided by
+    /// their total, averaged over the photos with any candy, %.
+    marpe: f64,
+}
+
+fn summary<'a>(rows: impl IntoIterator<Item = &'a EvalRow>) -> Summary {
+    let mut s = Summary::default();
+    let (mut marpe_sum, mut marpe_n) = (0.0, 0usize);
+    for r in rows {
+        s.photos += 1;
+        let mut all_ok = true;
+        for (c, got, want) in &r.counts {
+            all_ok &= got.abs_diff(*want) <= 1;
+            if *c == CandyColour::Red {
+                s.red_n += 1;
+                s.red_exact += usize::from(got == want);
             }
         }
+        s.within += usize::from(all_ok);
+        let total: usize = r.counts.iter().map(|c| c.2).sum();
         if total > 0 {
+            let err: usize = r.counts.iter().map(|c| c.1.abs_diff(c.2)).sum();
             #[allow(clippy::cast_precision_loss, reason = "counts")]
             {
-                marpe += err as f64 / total as f64;
+                marpe_sum += err as f64 / total as f64;
             }
-            n += 1;
+            marpe_n += 1;
         }
     }
     #[allow(clippy::cast_precision_loss, reason = "counts")]
-    let m = 100.0 * marpe / n.max(1) as f64;
-    Ok((exact, reds, m))
+    {
+        s.marpe = 100.0 * marpe_sum / marpe_n.max(1) as f64;
+    }
+    s
 }
 
-/// Runs `arm-cli detect --learn DIR --out FILE`: the report.
+/// Runs `arm-cli detect --learn DIR --out FILE`: the report. Each photo is read once.
 fn learn(a: &DetectArgs, dir: &std::path::Path, out: &std::path::Path) -> Result<String> {
     use arm_vision::learn::{Labelled, learn};
     if out.exists() {
@@ -436,43 +462,49 @@ fn learn(a: &DetectArgs, dir: &std::path::Path, out: &std::path::Path) -> Result
     let mut params = params_of(a)?;
     params.colours = Vec::new();
     params.method = Method::AnySurface;
-    let names: Vec<&String> = labels.keys().collect();
-    let mut photos = Vec::with_capacity(names.len());
-    for name in &names {
+    let colours = |name: &str, img: &arm_vision::Image| -> Result<Vec<[f64; 3]>> {
+        arm_vision::surface::candy_colours(&img.view()?, &params)
+            .with_context(|| format!("detection failed on {name}"))
+    };
+    // Fitted on every second photo by name (from the first), measured on the others.
+    let mut photos = Vec::with_capacity(labels.len());
+    let mut held = Vec::new();
+    for (i, (name, want)) in labels.iter().enumerate() {
         let img =
             load_image(dir.join(name)).with_context(|| format!("photo {name} of the labels"))?;
+        let counts = counts_of(&lpath, name, want)?;
         photos.push(Labelled {
-            candies: arm_vision::surface::candy_colours(&img.view()?, &params)
-                .with_context(|| format!("detection failed on {name}"))?,
-            counts: counts_of(&lpath, name, &labels[*name])?,
+            candies: colours(name, &img)?,
+            counts,
         });
+        if i % 2 == 1 {
+            held.push((name, img));
+        }
     }
-    // Fitted on every second photo by name (from the first), measured on the others.
-    let fit: Vec<Labelled> = photos.iter().step_by(2).cloned().collect();
-    let held: Vec<&String> = names.iter().skip(1).step_by(2).copied().collect();
     let mut text = String::new();
     if !held.is_empty() {
-        let half = learn(&params.model, &fit)?;
-        let before = figures(dir, &labels, &held, &params)?;
-        let after = figures(
-            dir,
-            &labels,
-            &held,
-            &DetectorParams {
-                model: half,
-                ..params.clone()
-            },
-        )?;
+        let fit: Vec<Labelled> = photos.iter().step_by(2).cloned().collect();
+        let after_params = DetectorParams {
+            model: learn(&params.model, &fit)?,
+            ..params.clone()
+        };
+        let (mut before, mut after) = (Vec::new(), Vec::new());
+        for (k, (name, img)) in held.iter().enumerate() {
+            let want = &photos[2 * k + 1].counts;
+            before.push(eval_row(name, img, want, &params)?);
+            after.push(eval_row(name, img, want, &after_params)?);
+        }
+        let (b, f) = (summary(&before), summary(&after));
         writeln!(
             text,
             "fitted on {} photos, measured on the other {}: red exact {} of {} before, {} after; MARPE {:.1} % before, {:.1} % after",
             fit.len(),
             held.len(),
-            before.0,
-            before.1,
-            after.0,
-            before.2,
-            after.2
+            b.red_exact,
+            b.red_n,
+            f.red_exact,
+            b.marpe,
+            f.marpe
         )?;
     }
     let model = learn(&params.model, &photos)?;
@@ -499,26 +531,12 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
     for (name, want) in &labels {
         let img =
             load_image(dir.join(name)).with_context(|| format!("photo {name} of the labels"))?;
-        let blobs =
-            detect(&img.view()?, &params).with_context(|| format!("detection failed on {name}"))?;
-        let mut counts = Vec::new();
-        for (key, v) in want {
-            let Some(colour) = CandyColour::from_name(key) else {
-                continue; // "uncounted" and other notes
-            };
-            let Some(n) = v.as_u64() else {
-                bail!(
-                    "{}: {name}: {key} must be a count, got {v}",
-                    lpath.display()
-                );
-            };
-            let got = blobs.iter().filter(|b| b.colour == Some(colour)).count();
-            counts.push((colour, got, usize::try_from(n).unwrap_or(usize::MAX)));
-        }
-        rows.push(EvalRow {
-            photo: name.clone(),
-            counts,
-        });
+        rows.push(eval_row(
+            name,
+            &img,
+            &counts_of(&lpath, name, want)?,
+            &params,
+        )?);
     }
     if a.json {
         let mut t = serde_json::to_string_pretty(&rows)?;
@@ -526,63 +544,30 @@ fn evaluate(a: &DetectArgs, dir: &std::path::Path) -> Result<String> {
         return Ok(t);
     }
     let mut out = String::new();
-    let (mut red_exact, mut red_n, mut within) = (0, 0, 0);
-    // MARPE (the score of the course whose photos are in shared/photos/put-candies): per
-    // photo the sum of the absolute count errors over its labelled colours divided by
-    // their total, averaged over the photos with any candy.
-    let (mut marpe_sum, mut marpe_n) = (0.0, 0usize);
-    // Per half (every second photo by name, from the first / from the second): the
-    // built-in model and settings were fitted on the first half only.
-    let mut halves = [[0usize; 3]; 2];
-    for (i, r) in rows.iter().enumerate() {
+    for r in &rows {
         write!(out, "{:20}", r.photo)?;
-        let mut all_ok = true;
         for (c, got, want) in &r.counts {
             let mark = if got == want { ' ' } else { '*' };
             write!(out, "  {} {got:3}/{want:<3}{mark}", c.name())?;
-            all_ok &= got.abs_diff(*want) <= 1;
-            if *c == CandyColour::Red {
-                red_n += 1;
-                red_exact += usize::from(got == want);
-                halves[i % 2][0] += 1;
-                halves[i % 2][1] += usize::from(got == want);
-            }
-        }
-        within += usize::from(all_ok);
-        halves[i % 2][2] += usize::from(all_ok);
-        let total: usize = r.counts.iter().map(|c| c.2).sum();
-        if total > 0 {
-            let err: usize = r.counts.iter().map(|c| c.1.abs_diff(c.2)).sum();
-            #[allow(clippy::cast_precision_loss, reason = "counts")]
-            {
-                marpe_sum += err as f64 / total as f64;
-            }
-            marpe_n += 1;
         }
         out.push('\n');
     }
     if rows.len() >= 2 {
-        let [a, b] = halves;
+        // Per half (every second photo by name, from the first / from the second): the
+        // built-in model and settings were fitted on the first half only.
+        let a = summary(rows.iter().step_by(2));
+        let b = summary(rows.iter().skip(1).step_by(2));
         writeln!(
             out,
             "every second photo by name from the first: red exact {} of {}, every colour within one {} of {}; from the second: {} of {}, {} of {}",
-            a[1],
-            a[0],
-            a[2],
-            rows.len().div_ceil(2),
-            b[1],
-            b[0],
-            b[2],
-            rows.len() / 2
+            a.red_exact, a.red_n, a.within, a.photos, b.red_exact, b.red_n, b.within, b.photos
         )?;
     }
-    #[allow(clippy::cast_precision_loss, reason = "counts")]
-    let marpe = 100.0 * marpe_sum / marpe_n.max(1) as f64;
+    let s = summary(&rows);
     writeln!(
         out,
-        "{} photos: red count exact on {red_exact} of {red_n}; every colour within one on {within} of {}; MARPE {marpe:.1} %",
-        rows.len(),
-        rows.len()
+        "{} photos: red count exact on {} of {}; every colour within one on {} of {}; MARPE {:.1} %",
+        s.photos, s.red_exact, s.red_n, s.within, s.photos, s.marpe
     )?;
     Ok(out)
 }

@@ -7,8 +7,7 @@ use anyhow::Result;
 use clap::Args;
 
 use crate::cmd::args::SessionArgs;
-use crate::model_file;
-use crate::session::{load_task, run_task};
+use crate::session::load_task;
 use crate::tasks::rings::{RingsTask, print_report};
 
 /// Arguments of `arm-cli rings`.
@@ -56,13 +55,6 @@ pub fn run(args: &RingsArgs) -> Result<()> {
     if let Some(v) = args.pen_mm {
         t.pen_mm = v;
     }
-    let model = model_file::load_model(args.model.as_deref())?;
-    let out = args.session.outputs(None);
-    let r = run_task(&model, &t, &args.session.target.spec(), &out)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
-    } else {
-        print_report(&r);
-    }
-    Ok(())
+    args.session
+        .run_and_print(&t, args.model.as_deref(), args.json, print_report)
 }

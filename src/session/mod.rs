@@ -553,6 +553,45 @@ pub fn load_task<T: Task>(path: &std::path::Path) -> Result<T> {
     crate::tasks::spec::load(path)
 }
 
+/// A camera task's view of the table (from its settings in mm): the configuration over
+/// `view_mm` with the camera `camera_height_mm` above the table (lower when out of reach,
+/// as [`camera_view`]), the camera's pose there, and how wide a pen of `pen_mm` draws in
+/// the C270's image.
+#[cfg(feature = "vision")]
+#[derive(Debug, Clone, Copy)]
+pub struct TableView {
+    /// The configuration.
+    pub q: Joints,
+    /// The camera's optical frame there.
+    pub camera: Pose,
+    /// The pen's width in the image, px.
+    pub pen_px: f64,
+}
+
+/// The [`TableView`] of a camera task's settings; the error names them.
+///
+/// # Errors
+/// No configuration sees the point; a pose that does not see the table.
+#[cfg(feature = "vision")]
+pub fn table_view(
+    model: &ArmModel,
+    view_mm: [f64; 2],
+    camera_height_mm: f64,
+    table_z: f64,
+    pen_mm: f64,
+) -> Result<TableView> {
+    let (q, camera) = camera_view(
+        model,
+        [view_mm[0] / 1000.0, view_mm[1] / 1000.0],
+        camera_height_mm / 1000.0,
+        table_z,
+    )
+    .context("view_mm, camera_height_mm, table_z")?;
+    let intr = arm_vision::Intrinsics::c270();
+    let pen_px = arm_vision::marks::width_px(&intr, &camera, table_z, pen_mm / 1000.0)?;
+    Ok(TableView { q, camera, pen_px })
+}
+
 /// A configuration (near home) that puts the camera's optical centre at `xy` (m) and
 /// `height` above the table `table_z` (m) looking straight down (the stylus vertical), and
 /// the camera's pose there; lower heights are tried, down to 80 mm, when out of reach.

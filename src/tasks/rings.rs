@@ -7,13 +7,13 @@ use anyhow::{Context, Result, bail};
 use arm_core::{ArmModel, Joints, Pose};
 use arm_vision::Intrinsics;
 use arm_vision::camera::{pixels_to_plane, world_to_pixels};
-use arm_vision::marks::{FoundRing, Mark, find_rings, width_px};
+use arm_vision::marks::{FoundRing, Mark, find_rings};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::session::{Session, Task, camera_view};
+use crate::session::{Session, TableView, Task, table_view};
 
 /// The rings task (SI units where a name carries none; `_mm` says otherwise).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -208,23 +208,25 @@ impl Task for RingsTask {
 
     fn validate(&self, model: &ArmModel) -> Result<RingsPlan> {
         self.check()?;
-        let (view, camera) = camera_view(
+        let TableView {
+            q: view,
+            camera,
+            pen_px,
+        } = table_view(
             model,
-            [self.view_mm[0] / 1000.0, self.view_mm[1] / 1000.0],
-            self.camera_height_mm / 1000.0,
+            self.view_mm,
+            self.camera_height_mm,
             self.table_z,
-        )
-        .context("view_mm, camera_height_mm, table_z")?;
+            self.pen_mm,
+        )?;
         let intr = Intrinsics::c270();
-        let pen = self.pen_mm / 1000.0;
-        let pen_px = width_px(&intr, &camera, self.table_z, pen)?;
         // Four pen widths from the border and from each other: the finder's closing
         // (three pen widths) sees table around every ring.
         let circles = random_circles(
             self.seed,
             self.rings,
             [self.radius_mm[0] / 1000.0, self.radius_mm[1] / 1000.0],
-            4.0 * pen,
+            4.0 * self.pen_mm / 1000.0,
             (&intr, &camera, self.table_z),
             4.0 * pen_px,
         )?;
@@ -349,6 +351,8 @@ pub fn print_report(r: &RingsReport) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::session::camera_view;
+    use arm_vision::marks::width_px;
     use arm_vision::scene::{SceneConfig, render_scene};
 
     #[test]

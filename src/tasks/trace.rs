@@ -9,13 +9,13 @@ use arm_core::trajectory::JointState;
 use arm_core::{ArmModel, Joints, Pose, forward};
 use arm_vision::Intrinsics;
 use arm_vision::camera::{pixels_to_plane, world_to_pixels};
-use arm_vision::marks::{Mark, find_line, polyline_distance, width_px};
+use arm_vision::marks::{Mark, find_line, polyline_distance};
 use nalgebra::{Point2, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::session::{Session, Task, camera_view};
+use crate::session::{Session, TableView, Task, table_view};
 use crate::tasks::spec::{CONTROL_RATE_HZ, Tracking};
 
 /// Distance of the approach point above the line's ends, back along the stylus, m (the
@@ -400,16 +400,18 @@ impl Task for TraceTask {
 
     fn validate(&self, model: &ArmModel) -> Result<TracePlan> {
         self.check()?;
-        let (view, camera) = camera_view(
+        let TableView {
+            q: view,
+            camera,
+            pen_px,
+        } = table_view(
             model,
-            [self.view_mm[0] / 1000.0, self.view_mm[1] / 1000.0],
-            self.camera_height_mm / 1000.0,
+            self.view_mm,
+            self.camera_height_mm,
             self.table_z,
-        )
-        .context("view_mm, camera_height_mm, table_z")?;
+            self.pen_mm,
+        )?;
         let intr = Intrinsics::c270();
-        let pen = self.pen_mm / 1000.0;
-        let pen_px = width_px(&intr, &camera, self.table_z, pen)?;
         let line = match &self.line_mm {
             Some(l) => l.iter().map(|p| [p[0] / 1000.0, p[1] / 1000.0]).collect(),
             // Four pen widths of table around the line: the finder's closing (three) fits.
@@ -516,6 +518,8 @@ pub fn print_report(r: &TraceReport) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::session::camera_view;
+    use arm_vision::marks::width_px;
     use arm_vision::scene::{SceneConfig, render_scene};
 
     fn scene(seed: u64, pen: f64) -> (Vec<[f64; 2]>, arm_vision::Image, Pose) {

@@ -1,8 +1,9 @@
 //! Pen marks on the table from Python: find a drawn line or drawn rings in a camera image
 //! with the camera pose known ([`arm_vision::marks`]), and the camera's view from above.
 
-use arm_vision::PixelFormat;
+use arm_core::Pose;
 use arm_vision::marks::{find_line as core_find_line, find_rings as core_find_rings};
+use arm_vision::{Intrinsics, PixelFormat};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -20,6 +21,30 @@ fn finite(name: &str, v: f64) -> PyResult<()> {
     }
 }
 
+/// The arguments `find_line` and `find_rings` share, checked: the image (BGR, copied so
+/// that the search runs without the GIL), the intrinsics and the camera pose.
+fn mark_args(
+    image: &Bound<'_, PyAny>,
+    camera: &Bound<'_, PyAny>,
+    pen_m: f64,
+    table_z: f64,
+    intrinsics: Option<&Bound<'_, PyDict>>,
+) -> PyResult<(arm_vision::Image, Intrinsics, Pose)> {
+    finite("pen_m", pen_m)?;
+    finite("table_z", table_z)?;
+    let k = intrinsics_of(intrinsics)?;
+    let cam = pose_arg(camera, "camera")?;
+    let img = image_arg(image, "image")?;
+    let view = img.view(PixelFormat::Bgr, "image")?;
+    let owned = arm_vision::Image {
+        data: view.data().to_vec(),
+        width: view.width(),
+        height: view.height(),
+        format: PixelFormat::Bgr,
+    };
+    Ok((owned, k, cam))
+}
+
 /// The centreline of the one line drawn on the table in `image` ((H, W, 3) uint8 BGR)
 /// seen by a camera whose optical frame has pose `camera` ((4, 4), base frame), the pen
 /// `pen_m` wide, the table at `table_z` (m): (N, 2) table x y, m, in order from one end
@@ -34,18 +59,7 @@ pub fn find_line<'py>(
     table_z: f64,
     intrinsics: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    finite("pen_m", pen_m)?;
-    finite("table_z", table_z)?;
-    let k = intrinsics_of(intrinsics)?;
-    let cam = pose_arg(camera, "camera")?;
-    let img = image_arg(image, "image")?;
-    let view = img.view(PixelFormat::Bgr, "image")?;
-    let owned = arm_vision::Image {
-        data: view.data().to_vec(),
-        width: view.width(),
-        height: view.height(),
-        format: PixelFormat::Bgr,
-    };
+    let (owned, k, cam) = mark_args(image, camera, pen_m, table_z, intrinsics)?;
     let pts = py
         .detach(|| core_find_line(&owned, &k, &cam, table_z, pen_m))
         .map_err(|e| vis_err(e, "image"))?;
@@ -66,18 +80,7 @@ pub fn find_rings<'py>(
     table_z: f64,
     intrinsics: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    finite("pen_m", pen_m)?;
-    finite("table_z", table_z)?;
-    let k = intrinsics_of(intrinsics)?;
-    let cam = pose_arg(camera, "camera")?;
-    let img = image_arg(image, "image")?;
-    let view = img.view(PixelFormat::Bgr, "image")?;
-    let owned = arm_vision::Image {
-        data: view.data().to_vec(),
-        width: view.width(),
-        height: view.height(),
-        format: PixelFormat::Bgr,
-    };
+    let (owned, k, cam) = mark_args(image, camera, pen_m, table_z, intrinsics)?;
     let rings = py
         .detach(|| core_find_rings(&owned, &k, &cam, table_z, pen_m))
         .map_err(|e| vis_err(e, "image"))?;

@@ -262,6 +262,17 @@ impl DetectorParams {
             self.model.validate()?;
         }
         if let Some(c) = self
+            .palette
+            .iter()
+            .find(|c| self.bands.is_empty() && self.model.index_of(**c).is_none())
+        {
+            return bad(
+                "palette",
+                c.name().to_string(),
+                "a colour of the palette must be a class of the colour model",
+            );
+        }
+        if let Some(c) = self
             .colours
             .iter()
             .find(|c| !self.palette.is_empty() && !self.palette.contains(c))
@@ -1035,14 +1046,8 @@ fn run(
         // decision rests on them); the any-surface one decides candy or table first, so
         // only the palette's classes compete.
         let model = if params.method == Method::AnySurface {
-            let mut m = params.model.restricted(&params.palette)?;
-            m.classes = params
-                .model
-                .classes
-                .iter()
-                .filter(|c| params.palette.contains(&c.colour))
-                .cloned()
-                .collect();
+            let mut m = params.model.clone();
+            m.classes.retain(|c| params.palette.contains(&c.colour));
             m
         } else {
             params.model.restricted(&params.palette)?

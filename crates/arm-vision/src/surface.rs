@@ -43,7 +43,7 @@ use opencv::imgproc;
 use opencv::prelude::*;
 
 use crate::candies::{CandySize, Found};
-use crate::detect::{DetectorParams, largest_outline};
+use crate::detect::{DetectorParams, dilate, kernel, largest_outline};
 use crate::error::Result;
 
 /// Long side of the copy the table colour and the light are estimated on, px: a choice of
@@ -159,20 +159,14 @@ fn median(v: &mut [f32]) -> f32 {
     *m
 }
 
-fn ellipse(side: i32) -> Result<Mat> {
-    Ok(imgproc::get_structuring_element(
-        imgproc::MORPH_ELLIPSE,
-        Size::new(side.max(1), side.max(1)),
-        Point::new(-1, -1),
-    )?)
-}
-
-fn odd(v: f64) -> i32 {
+/// An odd kernel side of at least 3 px, nearest below `v` px.
+fn odd(v: f64) -> u32 {
     #[allow(
         clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
         reason = "kernel sides of bounded images"
     )]
-    let s = v.max(1.0) as i32;
+    let s = v.max(1.0) as u32;
     (s | 1).max(3)
 }
 
@@ -192,17 +186,7 @@ fn morph(src: &Mat, op: i32, k: &Mat) -> Result<Mat> {
 }
 
 fn dilated(src: &Mat, k: &Mat) -> Result<Mat> {
-    let mut out = Mat::default();
-    imgproc::dilate(
-        src,
-        &mut out,
-        k,
-        Point::new(-1, -1),
-        1,
-        cvcore::BORDER_CONSTANT,
-        imgproc::morphology_default_border_value()?,
-    )?;
-    Ok(out)
+    dilate(src, k, cvcore::BORDER_CONSTANT)
 }
 
 fn gaussian(src: &Mat, sigma: f64) -> Result<Mat> {
@@ -266,7 +250,7 @@ fn normalised(m: &Mat, rgb: bool) -> Result<(Vec<Px3>, f32)> {
     let table: Vec<bool> = d.iter_mut().map(|x| *x < 4.0 * mad).collect();
     // The light: the table's colour where seen, carried over candies and shadows.
     let k = odd(f64::from(sw.max(sh)) / 16.0);
-    let ker = ellipse(k)?;
+    let ker = kernel(k)?;
     let mut masked = Vec::with_capacity(sp.len() * 3);
     for (p, t) in sp.iter().zip(&table) {
         for c in p {
@@ -447,6 +431,7 @@ pub(crate) fn find(
 ) -> Result<(Vec<Found>, Vec<Vector<Point>>, CandySize)> {
     let long = f64::from(m.cols().max(m.rows()));
     // 1. The size: from the pose, or measured on a copy of at most SIZE_SIDE px.
+    let mut full = None;
     let (d_full, from_pose) = if params.candy_area_px > 0.0 {
         (
             2.0 * (params.candy_area_px / std::f64::consts::PI).sqrt(),
@@ -454,14 +439,21 @@ pub(crate) fn find(
         )
     } else {
         let s0 = (SIZE_SIDE / long).min(1.0);
+        let small;
         let est = if s0 < 1.0 {
-            resized(m, s0)?
+            small = resized(m, s0)?;
+            &small
         } else {
-            m.try_clone()?
+            m
         };
-        let (n, noise) = normalised(&est, rgb)?;
+        let (n, noise) = normalised(est, rgb)?;
         let mask = u8_mat(&candy_mask(&n, noise), est.rows())?;
-        match diameter_of(&mask)? {
+        let d = diameter_of(&mask)?;
+        if s0 == 1.0 {
+            // The whole image was normalised: kept for the work image if it is this one.
+            full = Some((n, mask));
+        }
+        match d {
             Some(d) => (d / s0, false),
             None => {
                 let size = CandySize {
@@ -479,18 +471,26 @@ pub(crate) fn find(
     // 2. The work image: a candy WORK_DIAMETER_PX across.
     let s = (WORK_DIAMETER_PX / d_full).clamp(1.0 / 64.0, 4.0);
     let s = if (s - 1.0).abs() < 0.1 { 1.0 } else { s };
+    let scaled;
     let work = if s == 1.0 {
-        m.try_clone()?
+        m
     } else {
-        resized(m, s)?
+        scaled = resized(m, s)?;
+        &scaled
     };
     let d = d_full * s;
     let r = d / 2.0;
     let (w, h) = (work.cols(), work.rows());
     let wu = usize::try_from(w).map_err(|_| cv_err("width"))?;
-    let (n, noise) = normalised(&work, rgb)?;
-    let raw = u8_mat(&candy_mask(&n, noise), h)?;
-    let ker = ellipse(odd(0.15 * d))?;
+    let (n, raw) = match full {
+        Some(f) if s == 1.0 => f,
+        _ => {
+            let (n, noise) = normalised(work, rgb)?;
+            let raw = u8_mat(&candy_mask(&n, noise), h)?;
+            (n, raw)
+        }
+    };
+    let ker = kernel(odd(0.15 * d))?;
     let fg = fill_holes(
         &morph(&raw, imgproc::MORPH_OPEN, &ker)?,
         Some(0.1 * std::f64::consts::PI * r * r),
@@ -542,7 +542,7 @@ pub(crate) fn find(
         .collect();
     let cut = morph(&u8_mat(&cut, h)?, imgproc::MORPH_OPEN, &ker)?;
     let dtc = dist_transform(&cut)?;
-    let win = ellipse(odd(0.8 * d))?;
+    let win = kernel(odd(0.8 * d))?;
     let mx = f32_vec(&dilated(&dtc, &win)?)?;
     let dtc = f32_vec(&dtc)?;
     #[allow(clippy::cast_possible_truncation, reason = "a radius in px")]
@@ -710,7 +710,7 @@ fn closed_count(
     }
     let m = u8_mat(&buf, ph)?;
     let closed = fill_holes(
-        &morph(&m, imgproc::MORPH_CLOSE, &ellipse(odd(0.2 * d))?)?,
+        &morph(&m, imgproc::MORPH_CLOSE, &kernel(odd(0.2 * d))?)?,
         None,
     )?;
     let a = f64::from(cvcore::count_non_zero(&closed)?);

@@ -124,7 +124,7 @@ fn counts(img: &arm_vision::Image) -> (Vec<usize>, f64) {
 }
 
 /// The 24 photos of the top folder of `shared/photos/skittles`, sorted.
-fn top_photos() -> Vec<std::path::PathBuf> {
+pub(crate) fn top_photos() -> Vec<std::path::PathBuf> {
     let dir = shared_dir().join("photos/skittles");
     let mut names: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()

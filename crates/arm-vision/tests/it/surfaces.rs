@@ -73,13 +73,7 @@ fn another_set_up_is_counted_on_any_surface() {
 /// size and the red count stays.
 #[test]
 fn the_same_photo_at_other_sizes_gives_the_same_red_count() {
-    let dir = shared_dir().join("photos/skittles");
-    let mut names: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "jpg"))
-        .collect();
-    names.sort();
+    let names = crate::photos::top_photos();
     let params = surface_params(None);
     let red = |img: &arm_vision::Image| {
         let (blobs, size, _) = detect_sized(&img.view().unwrap(), &params, false).unwrap();
