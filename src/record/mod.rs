@@ -21,6 +21,7 @@
 //! goes to the file, to a [`LiveTap`] that never blocks, or both ([`Recorder::open`]).
 
 pub mod msgs;
+pub mod read;
 pub mod recover;
 
 use std::collections::BTreeMap;
@@ -60,6 +61,9 @@ pub mod topics {
     /// The servos' health (temperature, voltage) as the health watch last read it, about
     /// once a second (diagnostic_msgs/DiagnosticArray).
     pub const SERVO_HEALTH: &str = "/servo_health";
+    /// Episode marks of a taught recording (std_msgs/String, the JSON of
+    /// [`crate::record::read::EpisodeMark`]).
+    pub const EPISODE: &str = "/episode";
 }
 
 /// How far below a servo's Temperature Limit its status turns to a warning, deg C.
@@ -672,6 +676,16 @@ impl Recorder {
                 data,
             },
         )
+    }
+
+    /// Mark the start or the end of an episode (`/episode`).
+    pub fn record_episode(
+        &mut self,
+        stamp_ns: u64,
+        mark: &read::EpisodeMark,
+    ) -> Result<(), RecordError> {
+        let data = serde_json::to_string(mark).unwrap_or_default();
+        self.publish(topics::EPISODE, stamp_ns, &StringMsg { data })
     }
 
     /// Record annotations of the image stamped `stamp_ns`.

@@ -4,6 +4,7 @@
 pub mod circle;
 pub mod drive;
 pub mod figures;
+pub mod hand;
 pub mod motion;
 pub mod plan;
 #[cfg(feature = "vision")]
