@@ -33,6 +33,11 @@ enum Command {
     Move(arm::cmd::motion::MoveArgs),
     /// Move the arm to its home pose (every servo at its centre).
     Home(arm::cmd::motion::HomeArgs),
+    /// Teach by hand: the torque off, the arm moved by hand (simulated: a scripted hand),
+    /// its joints recorded in episodes.
+    Teach(arm::cmd::teach::TeachArgs),
+    /// Replay a taught episode (or any recording's path): smoothed, checked, followed.
+    Replay(arm::cmd::teach::ReplayArgs),
     /// Problem 11b: find the red candies with the camera and touch each (simulated arm).
     #[cfg(feature = "vision")]
     Probe(arm::cmd::probe::ProbeArgs),
@@ -103,6 +108,8 @@ fn main() -> ExitCode {
         Command::Urdf(a) => arm::cmd::urdf::run(&a),
         Command::Move(a) => arm::cmd::motion::run_move_cmd(&a),
         Command::Home(a) => arm::cmd::motion::run_home(&a),
+        Command::Teach(a) => arm::cmd::teach::run_teach(&a),
+        Command::Replay(a) => arm::cmd::teach::run_replay(&a),
         #[cfg(feature = "vision")]
         Command::Probe(a) => arm::cmd::probe::run(&a),
         #[cfg(feature = "vision")]

@@ -21,6 +21,7 @@ pub mod report;
 pub mod rings;
 pub mod setup;
 pub mod task;
+pub mod teach;
 #[cfg(feature = "vision")]
 pub mod trace;
 pub mod urdf;

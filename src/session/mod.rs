@@ -148,6 +148,12 @@ impl Session {
         &self.model
     }
 
+    /// Whether the arm is the simulator.
+    #[must_use]
+    pub fn is_simulated(&mut self) -> bool {
+        self.target.sim().is_some()
+    }
+
     /// `simulated` or the port.
     #[must_use]
     pub fn target_name(&self) -> String {
@@ -451,6 +457,144 @@ impl Session {
         })
     }
 
+    /// Turn the arm's torque off (limp, to be moved by hand) or on, holding where it is.
+    ///
+    /// # Errors
+    /// The servos cannot be written.
+    pub fn set_torque(&mut self, on: bool) -> Result<()> {
+        self.start_recording()?;
+        self.moved = true;
+        self.target.set_torque(on)
+    }
+
+    /// Read the limp arm (its torque off) at `how.rate_hz` as a hand moves it, each
+    /// sample recorded on `/joint_states` at the task's time (the clock carried on, one
+    /// period on from the last motion) and the camera image at `how.camera_hz` (0: none;
+    /// rendered on the simulated arm), until `each` says stop or Ctrl-C; then the torque
+    /// goes on again, holding where the hand left the arm. `hand` (the simulated arm only)
+    /// is where a hand puts the arm at each sample, from this call's start. With
+    /// `how.episode` the samples are marked as an episode on `/episode` (start and end
+    /// stamped as its first and last sample). Paced on the wall clock unless the session
+    /// is fast on the simulator. Returns the samples, `(task time, measured)`.
+    ///
+    /// # Errors
+    /// A bad rate, a hand on a real arm, the arm cannot be read, the recording fails.
+    pub fn sample_by_hand(
+        &mut self,
+        how: &Sampling,
+        hand: Option<&dyn Fn(f64) -> Joints>,
+        mut each: impl FnMut(f64, &JointSample) -> std::ops::ControlFlow<()>,
+    ) -> Result<Vec<(f64, JointSample)>> {
+        let rate_hz = how.rate_hz;
+        if !(rate_hz.is_finite() && (1.0..=1000.0).contains(&rate_hz)) {
+            bail!("the sampling rate must be 1 to 1000 Hz, got {rate_hz}");
+        }
+        let sim = self.target.sim().is_some();
+        if hand.is_some() && !sim {
+            bail!("a scripted hand moves the simulated arm only; on a real arm move it yourself");
+        }
+        self.set_torque(false)?;
+        let result = self.sample_loop(how, sim, hand, &mut each);
+        let on = self.target.set_torque(true);
+        let samples = result?;
+        on.context("the demonstration is recorded, but the torque could not be turned on again")?;
+        if let (Some(s), Some((_, last))) = (self.state.as_mut(), samples.last()) {
+            s.q = last.position;
+        }
+        Ok(samples)
+    }
+
+    fn stamp(&self, t: f64) -> Option<u64> {
+        self.state
+            .map(|st| st.start_ns + (t.max(0.0) * 1e9).round() as u64)
+    }
+
+    fn mark(&mut self, t: f64, event: &str, episode: &(usize, String)) -> Result<()> {
+        let stamp = self.stamp(t);
+        if let (Some(rec), Some(stamp)) = (self.recorder.as_mut(), stamp) {
+            let mark = crate::record::read::EpisodeMark {
+                event: event.to_owned(),
+                index: episode.0,
+                task: episode.1.clone(),
+            };
+            rec.record_episode(stamp, &mark)
+                .context("cannot record the episode's mark")?;
+        }
+        Ok(())
+    }
+
+    fn sample_loop(
+        &mut self,
+        how: &Sampling,
+        sim: bool,
+        hand: Option<&dyn Fn(f64) -> Joints>,
+        each: &mut dyn FnMut(f64, &JointSample) -> std::ops::ControlFlow<()>,
+    ) -> Result<Vec<(f64, JointSample)>> {
+        let dt = 1.0 / how.rate_hz;
+        let paced = !sim || !self.out.fast;
+        let stop = crate::tasks::run_circle::interrupt_flag();
+        let t0 = if self.time() > 0.0 {
+            self.time() + dt
+        } else {
+            0.0
+        };
+        let wall0 = std::time::Instant::now();
+        let mut samples = Vec::new();
+        for k in 0u64.. {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                break;
+            }
+            let tk = k as f64 * dt;
+            if let (Some(h), Some(bus)) = (hand, self.target.sim()) {
+                bus.move_by_hand(&h(tk));
+            }
+            let m = self.target.read()?;
+            let t = t0 + tk;
+            if let Some(s) = self.state.as_mut() {
+                s.t = t;
+            }
+            if let (0, Some(e)) = (k, &how.episode) {
+                self.mark(t, "start", e)?;
+            }
+            if let (Some(stamp), Some(rec)) = (self.stamp(t), self.recorder.as_mut()) {
+                rec.record_measured(stamp, &m)
+                    .context("the recording failed; the demonstration so far is lost")?;
+            }
+            samples.push((t, m));
+            if how.camera_hz > 0.0
+                && (tk * how.camera_hz).floor() != ((tk - dt) * how.camera_hz).floor()
+            {
+                self.look_and_record()?;
+            }
+            if each(t, &m).is_break() {
+                break;
+            }
+            if sim {
+                self.target.wait(dt)?;
+            }
+            if paced {
+                let due = wall0 + std::time::Duration::from_secs_f64(tk + dt);
+                if let Some(rest) = due.checked_duration_since(std::time::Instant::now()) {
+                    std::thread::sleep(rest);
+                }
+            }
+        }
+        if let (Some((t, _)), Some(e)) = (samples.last(), &how.episode) {
+            self.mark(*t, "end", e)?;
+        }
+        Ok(samples)
+    }
+
+    #[cfg(feature = "vision")]
+    fn look_and_record(&mut self) -> Result<()> {
+        self.look().map(|_| ())
+    }
+
+    #[cfg(not(feature = "vision"))]
+    fn look_and_record(&mut self) -> Result<()> {
+        bail!("camera_hz: this build has no camera (the vision part); give camera_hz = 0")
+    }
+
     /// The camera's optical frame at the measured configuration (OpenCV convention).
     ///
     /// # Errors
@@ -531,6 +675,17 @@ impl Session {
         }
         Ok(r)
     }
+}
+
+/// How [`Session::sample_by_hand`] samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sampling {
+    /// How often the joints are read, Hz.
+    pub rate_hz: f64,
+    /// How often the camera image is recorded, Hz (0: never).
+    pub camera_hz: f64,
+    /// Mark the samples as this episode (its number and task text) on `/episode`.
+    pub episode: Option<(usize, String)>,
 }
 
 /// What a touch did.

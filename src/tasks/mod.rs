@@ -9,10 +9,12 @@ pub mod motion;
 pub mod plan;
 #[cfg(feature = "vision")]
 pub mod probe;
+pub mod replay;
 #[cfg(feature = "vision")]
 pub mod rings;
 pub mod run_circle;
 pub mod spec;
 pub mod target;
+pub mod teach;
 #[cfg(feature = "vision")]
 pub mod trace;

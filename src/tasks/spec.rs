@@ -158,7 +158,11 @@ impl Default for Tracking {
 }
 
 impl Tracking {
-    fn validate(&self) -> Result<()> {
+    /// Check the settings (the error names the field).
+    ///
+    /// # Errors
+    /// A setting out of its range.
+    pub fn validate(&self) -> Result<()> {
         check_range(
             "tracking.lead_ms (--lead-ms)",
             self.lead_ms,

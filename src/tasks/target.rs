@@ -59,6 +59,11 @@ pub trait ArmTarget {
     fn place(&mut self, q: &Joints) -> Result<()>;
     /// Stop safely after an error outside a motion: hold the present position.
     fn stop(&mut self);
+    /// Turn every joint's torque off (limp: moved by hand), or on holding where the arm
+    /// is (its goal written first, so that nothing jumps).
+    fn set_torque(&mut self, on: bool) -> Result<()>;
+    /// Let `seconds` pass on the arm's clock (the simulator's virtual one, or the wall's).
+    fn wait(&mut self, seconds: f64) -> Result<()>;
     /// The health watch's last reading of each joint's servo.
     fn health(&self) -> [Option<ServoReading>; 4];
     /// End the run ([`Arm::release`]): to the rest pose and torque off (`rest`), or hold;
@@ -142,6 +147,21 @@ impl<T: MaybeSim> ArmTarget for HwTarget<T> {
 
     fn stop(&mut self) {
         self.arm.safe_stop(OnError::Hold);
+    }
+
+    fn set_torque(&mut self, on: bool) -> Result<()> {
+        if on {
+            // Goal = present first (clamped into the limits), so that nothing jumps.
+            self.arm.torque_on().context("cannot turn the torque on")
+        } else {
+            self.arm.torque_off().context("cannot turn the torque off")
+        }
+    }
+
+    fn wait(&mut self, seconds: f64) -> Result<()> {
+        self.arm
+            .wait(seconds)
+            .context("cannot wait on the arm's clock")
     }
 
     fn health(&self) -> [Option<ServoReading>; 4] {

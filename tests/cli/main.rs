@@ -8,6 +8,7 @@ mod marks;
 mod real;
 mod soak;
 mod tasks;
+mod teach;
 mod validation;
 
 use std::path::PathBuf;
