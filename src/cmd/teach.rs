@@ -13,8 +13,7 @@ use crate::tasks::teach::{self, Hand, TeachTask};
 /// Arguments of `arm-cli teach`.
 #[derive(Args, Debug)]
 pub struct TeachArgs {
-    /// The recording to write (MCAP; replay it with `arm-cli replay`, export it with
-    /// `arm-cli export lerobot`).
+    /// The recording to write (MCAP; replay it with `arm-cli replay`).
     #[arg(long, value_name = "FILE.mcap")]
     pub out: PathBuf,
     /// Read the task from a TOML file (rate_hz, seconds, episodes, task_text, hand,
