@@ -59,6 +59,8 @@ pub enum HandArg {
     Scripted,
     /// A person.
     Person,
+    /// Drag the simulated arm's tip in the live page's 3-D view (needs --live).
+    Page,
 }
 
 /// Run `arm-cli teach`.
@@ -88,6 +90,7 @@ pub fn run_teach(args: &TeachArgs) -> Result<()> {
             HandArg::Auto => Hand::Auto,
             HandArg::Scripted => Hand::Scripted,
             HandArg::Person => Hand::Person,
+            HandArg::Page => Hand::Page,
         };
     }
     if let Some(v) = args.camera_hz {

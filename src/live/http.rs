@@ -26,6 +26,8 @@ pub(crate) const MAX_PENDING: usize = 512;
 const MAX_HEAD: usize = 16 * 1024;
 /// The whole request head must arrive within this, however slowly it trickles in.
 const HEAD_DEADLINE: Duration = Duration::from_secs(5);
+/// The largest body of a `POST /hand`, bytes.
+const MAX_HAND_BODY: usize = 512;
 /// How often an idle event stream sends a comment (finds closed pages).
 const KEEPALIVE: Duration = Duration::from_secs(2);
 /// Events written in one go at most.
@@ -72,6 +74,7 @@ pub fn serve(addr: &str, mode: Mode, pages: Arc<Pages>) -> anyhow::Result<Socket
                         let head = read_head(&stream);
                         done.fetch_sub(1, Ordering::SeqCst);
                         let _ = match head {
+                            Ok(Head::Hand(body)) => hand(stream, &body, &pages),
                             Ok(Head::Get(path)) => {
                                 let n = open.fetch_add(1, Ordering::SeqCst);
                                 let r = if n >= MAX_CONNECTIONS {
@@ -113,6 +116,9 @@ pub fn serve(addr: &str, mode: Mode, pages: Arc<Pages>) -> anyhow::Result<Socket
 enum Head {
     /// A `GET` of this path (query cut off).
     Get(String),
+    /// A `POST /hand` with the `X-Arm-Hand` header (a header no cross-site form can send,
+    /// so another site's page cannot push), and its body (at most [`MAX_HAND_BODY`]).
+    Hand(Vec<u8>),
     /// Another method.
     NotGet,
     /// Over [`MAX_HEAD`] bytes.
@@ -182,6 +188,7 @@ fn read_head(stream: &TcpStream) -> std::io::Result<Head> {
                 (Some("GET"), Some(path)) => {
                     Head::Get(path.split('?').next().unwrap_or("/").to_owned())
                 }
+                (Some("POST"), Some("/hand")) => hand_body(stream, &head, end)?,
                 _ => Head::NotGet,
             }
         }
@@ -189,6 +196,71 @@ fn read_head(stream: &TcpStream) -> std::io::Result<Head> {
         RawHead::Late => Head::Late,
         RawHead::Closed => Head::Closed,
     })
+}
+
+/// The body of a `POST /hand` whose head is `head[..end]`: `Content-Length` bytes (at most
+/// [`MAX_HAND_BODY`]), some already read after the head; the `X-Arm-Hand` header required.
+fn hand_body(stream: &TcpStream, head: &[u8], end: usize) -> std::io::Result<Head> {
+    let text = String::from_utf8_lossy(&head[..end]).to_ascii_lowercase();
+    let header = |name: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name).map(|v| v.trim().to_owned()))
+    };
+    if header("x-arm-hand:").is_none() {
+        return Ok(Head::NotGet);
+    }
+    let Some(len) = header("content-length:").and_then(|v| v.parse::<usize>().ok()) else {
+        return Ok(Head::TooLarge);
+    };
+    if len > MAX_HAND_BODY {
+        return Ok(Head::TooLarge);
+    }
+    let mut body = head[end..].to_vec();
+    let deadline = Instant::now() + HEAD_DEADLINE;
+    let mut chunk = [0u8; 512];
+    while body.len() < len {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Ok(Head::Late);
+        }
+        stream.set_read_timeout(Some(left))?;
+        match (&*stream).read(&mut chunk) {
+            Ok(0) => return Ok(Head::Closed),
+            Ok(n) => body.extend_from_slice(&chunk[..n]),
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                return Ok(Head::Late);
+            }
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    body.truncate(len);
+    Ok(Head::Hand(body))
+}
+
+/// Answer a `POST /hand`: `{"x": m, "y": m, "z": m}` into the pages' [`super::HandInbox`].
+fn hand(stream: TcpStream, body: &[u8], pages: &Pages) -> std::io::Result<()> {
+    #[derive(serde::Deserialize)]
+    struct Push {
+        x: f64,
+        y: f64,
+        z: f64,
+    }
+    match serde_json::from_slice::<Push>(body) {
+        Err(_) => respond(
+            stream,
+            "400 Bad Request",
+            "text/plain",
+            b"give {\"x\": m, \"y\": m, \"z\": m}, the tip position in the base frame",
+        ),
+        Ok(p) => match pages.hand().push([p.x, p.y, p.z]) {
+            Ok(()) => respond(stream, "204 No Content", "text/plain", b""),
+            Err(why) if pages.hand().is_open() => {
+                respond(stream, "400 Bad Request", "text/plain", why.as_bytes())
+            }
+            Err(why) => respond(stream, "403 Forbidden", "text/plain", why.as_bytes()),
+        },
+    }
 }
 
 /// Answer a request whose head was not read whole, then take (and drop) what the client

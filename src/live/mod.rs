@@ -15,7 +15,7 @@ pub mod foxglove;
 pub mod http;
 
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -50,6 +50,7 @@ pub struct Frame {
 pub struct LiveTap {
     tx: SyncSender<Frame>,
     dropped: Arc<AtomicU64>,
+    pages: Option<Arc<Pages>>,
 }
 
 impl LiveTap {
@@ -61,6 +62,7 @@ impl LiveTap {
             LiveTap {
                 tx,
                 dropped: Arc::new(AtomicU64::new(0)),
+                pages: None,
             },
             rx,
         )
@@ -81,6 +83,54 @@ impl LiveTap {
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
+
+    /// The pages this tap feeds (for their [`HandInbox`]), when served by [`Live`].
+    #[must_use]
+    pub fn pages(&self) -> Option<Arc<Pages>> {
+        self.pages.clone()
+    }
+}
+
+/// Where a page's hand goes: the tip positions a user drags the simulated arm's tip to in
+/// the 3-D view (`POST /hand`). Closed, and every push refused, unless the run opens it
+/// (`teach --hand page` on the simulated arm): nothing from a page moves an arm otherwise.
+#[derive(Debug, Default)]
+pub struct HandInbox {
+    open: AtomicBool,
+    latest: Mutex<Option<(u64, [f64; 3])>>,
+    pushes: AtomicU64,
+}
+
+impl HandInbox {
+    /// Whether pushes are taken.
+    #[must_use]
+    pub fn is_open(&self) -> bool {
+        self.open.load(Ordering::SeqCst)
+    }
+
+    /// Take a pushed tip position (m, base frame).
+    ///
+    /// # Errors
+    /// Closed, or a position that is not finite or further than 2 m from the base.
+    pub fn push(&self, p: [f64; 3]) -> Result<(), &'static str> {
+        if !self.is_open() {
+            return Err(
+                "this run takes no hand from the page; `arm-cli teach --hand page --live` on the simulated arm does",
+            );
+        }
+        if p.iter().any(|x| !x.is_finite() || x.abs() > 2.0) {
+            return Err("the tip position must be three finite numbers within 2 m, in m");
+        }
+        let n = self.pushes.fetch_add(1, Ordering::SeqCst) + 1;
+        *self.latest.lock().unwrap_or_else(PoisonError::into_inner) = Some((n, p));
+        Ok(())
+    }
+
+    /// The last pushed position and its number (from 1), if any.
+    #[must_use]
+    pub fn latest(&self) -> Option<(u64, [f64; 3])> {
+        *self.latest.lock().unwrap_or_else(PoisonError::into_inner)
+    }
 }
 
 /// The pages' event streams: latched events (sent first to every new page) and one bounded
@@ -88,6 +138,7 @@ impl LiveTap {
 #[derive(Debug, Default)]
 pub struct Pages {
     inner: Mutex<PagesInner>,
+    hand: HandInbox,
 }
 
 #[derive(Debug, Default)]
@@ -132,6 +183,21 @@ impl Pages {
         rx
     }
 
+    /// The page's hand.
+    #[must_use]
+    pub fn hand(&self) -> &HandInbox {
+        &self.hand
+    }
+
+    /// Open the page's hand: pushes are taken from now on, and pages are told (a latched
+    /// `{"k": "hand", "open": true}` event) so that they offer the tip to drag.
+    pub fn open_hand(&self) {
+        self.hand.open.store(true, Ordering::SeqCst);
+        let e: Arc<str> = Arc::from(r#"{"k":"hand","open":true}"#);
+        self.latch("hand", e.clone());
+        self.broadcast(&e);
+    }
+
     /// Pages connected now.
     #[must_use]
     pub fn count(&self) -> usize {
@@ -161,7 +227,8 @@ impl Live {
         let fox_addr = SocketAddr::new(page_addr.ip(), page_addr.port().wrapping_add(1));
         let fox = foxglove::FoxgloveSink::start(fox_addr)?;
         pages.latch("info", events::info_event("live").into());
-        let (tap, rx) = LiveTap::channel(TAP_CAPACITY);
+        let (mut tap, rx) = LiveTap::channel(TAP_CAPACITY);
+        tap.pages = Some(pages.clone());
         let model = *model;
         std::thread::Builder::new()
             .name("live-hub".to_owned())
@@ -250,6 +317,22 @@ mod tests {
             wall_ns: 1,
             data: Arc::from(&[0u8][..]),
         }
+    }
+
+    #[test]
+    fn the_hand_takes_nothing_until_opened_then_only_sound_positions() {
+        let pages = Pages::default();
+        assert!(pages.hand().push([0.1, 0.0, 0.1]).is_err());
+        assert_eq!(pages.hand().latest(), None);
+        let rx = pages.subscribe();
+        pages.open_hand();
+        assert_eq!(&*rx.try_recv().unwrap(), r#"{"k":"hand","open":true}"#);
+        pages.hand().push([0.1, 0.0, 0.1]).unwrap();
+        for bad in [[f64::NAN, 0.0, 0.0], [0.0, f64::INFINITY, 0.0], [0.0, 0.0, 3.0]] {
+            assert!(pages.hand().push(bad).is_err(), "{bad:?}");
+        }
+        pages.hand().push([0.12, 0.01, 0.1]).unwrap();
+        assert_eq!(pages.hand().latest(), Some((2, [0.12, 0.01, 0.1])));
     }
 
     #[test]

@@ -703,6 +703,12 @@ impl Recorder {
         &self.path
     }
 
+    /// The live pages this recorder feeds, when it feeds any.
+    #[must_use]
+    pub fn live_pages(&self) -> Option<std::sync::Arc<crate::live::Pages>> {
+        self.live.as_ref().and_then(LiveTap::pages)
+    }
+
     /// Messages the live views missed because they were behind (0 without them).
     #[must_use]
     pub fn live_dropped(&self) -> u64 {

@@ -467,6 +467,26 @@ impl Session {
         self.target.set_torque(on)
     }
 
+    /// Open the live page's hand ([`crate::live::HandInbox`]): from now on the page takes
+    /// the tip positions a user drags the simulated arm's tip to. Returns the pages.
+    ///
+    /// # Errors
+    /// A real arm, or no live page (`--live`).
+    pub fn open_page_hand(&mut self) -> Result<std::sync::Arc<crate::live::Pages>> {
+        if self.target.sim().is_none() {
+            bail!("the page's hand moves the simulated arm only; move a real arm yourself");
+        }
+        if self.out.fast {
+            bail!("the page's hand moves the arm in real time; leave out --fast");
+        }
+        self.start_recording()?;
+        let Some(pages) = self.recorder.as_ref().and_then(Recorder::live_pages) else {
+            bail!("the page's hand needs the live page: add --live");
+        };
+        pages.open_hand();
+        Ok(pages)
+    }
+
     /// Read the limp arm (its torque off) at `how.rate_hz` as a hand moves it, each
     /// sample recorded on `/joint_states` at the task's time (the clock carried on, one
     /// period on from the last motion) and the camera image at `how.camera_hz` (0: none;

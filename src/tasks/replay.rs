@@ -141,7 +141,9 @@ pub fn smooth(
                 .iter()
                 .map(|(t, q)| (q, 1.0 - (t - tk).abs() / step))
                 .filter(|(_, w)| *w > 0.0)
-                .fold((Joints::zeros(), 0.0), |(s, ws), (q, w)| (s + q * w, ws + w));
+                .fold((Joints::zeros(), 0.0), |(s, ws), (q, w)| {
+                    (s + q * w, ws + w)
+                });
             if weight > 0.0 {
                 sum / weight
             } else {

@@ -24,6 +24,62 @@ pub enum Hand {
     Scripted,
     /// Nobody scripted: a person moves the arm (a simulated arm falls limp).
     Person,
+    /// A user drags the simulated arm's tip in the live page's 3-D view (`--live`).
+    Page,
+}
+
+/// The fastest a joint follows the page's hand, rad/s (a brisk hand, well inside an
+/// AX-12A's no-load speed of about 6 rad/s).
+const PAGE_HAND_SPEED: f64 = 1.5;
+
+/// The page's hand: each pushed tip position becomes a goal (IK at the present stylus
+/// pitch, on the branch closest to where the arm is; refused outside the limits or below
+/// the table), which the arm is pulled towards at [`PAGE_HAND_SPEED`] at most.
+struct PageHand {
+    pages: std::sync::Arc<crate::live::Pages>,
+    model: ArmModel,
+    table_z: f64,
+    state: std::cell::RefCell<PageHandState>,
+}
+
+struct PageHandState {
+    t: f64,
+    q: Joints,
+    goal: Option<Joints>,
+    seen: u64,
+}
+
+impl PageHand {
+    fn at(&self, t: f64) -> Joints {
+        let mut s = self.state.borrow_mut();
+        if let Some((n, p)) = self.pages.hand().latest()
+            && n != s.seen
+        {
+            s.seen = n;
+            let pitch = forward(&self.model, &s.q).pitch();
+            let target = arm_core::ik::TipTarget {
+                position: nalgebra::Vector3::new(p[0], p[1], p[2]),
+                pitch,
+            };
+            if let Some(q) = arm_core::ik::ik_closest(&self.model, &target, &s.q)
+                .ok()
+                .and_then(|sol| sol.valid().ok())
+                .filter(|q| {
+                    crate::session::check_above_table(&self.model, [(t, *q)], self.table_z, "")
+                        .is_ok()
+                })
+            {
+                s.goal = Some(q);
+            }
+        }
+        let step = PAGE_HAND_SPEED * (t - s.t).max(0.0);
+        s.t = t;
+        if let Some(g) = s.goal {
+            let q = s.q;
+            s.q = q + (g - q).map(|d| d.clamp(-step, step));
+        }
+        s.q
+    }
 }
 
 /// The teach task.
@@ -80,7 +136,7 @@ pub struct TaughtEpisode {
 pub struct TeachReport {
     /// `simulated` or the port.
     pub target: String,
-    /// Who moved the arm: `scripted` or `person`.
+    /// Who moved the arm: `scripted`, `page` or `person`.
     pub hand: String,
     /// The sampling rate, Hz.
     pub rate_hz: f64,
@@ -134,21 +190,41 @@ impl Task for TeachTask {
         let sim = session.is_simulated();
         let scripted = match self.hand {
             Hand::Auto => sim,
-            Hand::Scripted => true,
+            Hand::Scripted | Hand::Page => true,
             Hand::Person => false,
         };
-        if scripted && self.seconds == 0.0 {
+        let page = if self.hand == Hand::Page {
+            let pages = session.open_page_hand()?;
+            let q = session.goal()?;
+            eprintln!("teach: drag the arm's tip (the red dot) in the live page's 3-D view");
+            Some(PageHand {
+                pages,
+                model: *session.model(),
+                table_z: session.table_z,
+                state: std::cell::RefCell::new(PageHandState {
+                    t: 0.0,
+                    q,
+                    goal: None,
+                    seen: 0,
+                }),
+            })
+        } else {
+            None
+        };
+        // A person (at the arm or at the page) can end episodes with Enter.
+        let person = !scripted || self.hand == Hand::Page;
+        if !person && self.seconds == 0.0 {
             bail!("seconds: the scripted hand's path needs a length; give seconds > 0");
         }
-        if !scripted && self.seconds == 0.0 && !stdin_is_terminal() {
+        if person && self.seconds == 0.0 && !stdin_is_terminal() {
             bail!(
                 "seconds: with nobody at a terminal to press Enter an episode needs a length; give --seconds"
             );
         }
-        if !scripted && self.episodes == 0 && !stdin_is_terminal() {
+        if person && self.episodes == 0 && !stdin_is_terminal() {
             bail!("episodes: with nobody at a terminal to press q, give a number of episodes");
         }
-        let keys = (!scripted && stdin_is_terminal()).then(key_lines);
+        let keys = (person && stdin_is_terminal()).then(key_lines);
         if !scripted {
             eprintln!(
                 "teach: the torque goes off; move the arm by hand. {}",
@@ -174,7 +250,10 @@ impl Task for TeachTask {
                 start,
                 duration: self.seconds,
             };
-            let hand_at = |t: f64| path.at(t);
+            let hand_at = |t: f64| match &page {
+                Some(p) => p.at(t),
+                None => path.at(t),
+            };
             let hand: Option<&dyn Fn(f64) -> Joints> = scripted.then_some(&hand_at as _);
             if !scripted {
                 eprintln!("episode {index}: recording");
@@ -207,7 +286,12 @@ impl Task for TeachTask {
         }
         Ok(TeachReport {
             target: session.target_name(),
-            hand: if scripted { "scripted" } else { "person" }.to_owned(),
+            hand: match (&page, scripted) {
+                (Some(_), _) => "page",
+                (None, true) => "scripted",
+                (None, false) => "person",
+            }
+            .to_owned(),
             rate_hz: self.rate_hz,
             episodes,
             recording: session.recording_path(),

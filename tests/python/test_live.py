@@ -10,6 +10,8 @@ import struct
 import subprocess
 import threading
 import time
+import urllib.error
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +22,7 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
 
 from armcli_helper import ARM_TOPICS, REPO, arm_cli
 
@@ -274,6 +277,73 @@ def test_view_plays_a_recording_and_seeks_to_the_right_time(browser, tmp_path):
         assert errors == [], errors
     finally:
         view.stop()
+
+
+def post_hand(addr, body, header=True):
+    """POST /hand; (status, text)."""
+    req = urllib.request.Request(f"http://{addr}/hand", data=json.dumps(body).encode(), method="POST")
+    if header:
+        req.add_header("X-Arm-Hand", "1")
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, r.read().decode()
+    except urllib.error.HTTPError as e:
+        return e.code, e.read().decode()
+
+
+def test_dragging_the_tip_in_the_page_moves_the_simulated_arm(browser, tmp_path):
+    port = free_pair()
+    addr = f"127.0.0.1:{port}"
+    rec = tmp_path / "taught.mcap"
+    run = Cli("teach", "--hand", "page", "--live", addr, "--seconds", "120", "--out", str(rec))
+    try:
+        browser.get("about:blank")
+        browser.get_log("browser")
+        browser.get(f"http://{addr}/")
+        wait_until("the page's hand", lambda: browser.execute_script(
+            "return armLive.hand().open && !!(armLive.S.world && armLive.S.world.stylus_tip)"), 90)
+        tip0 = browser.execute_script("return armLive.S.world.stylus_tip[0]")
+        x0, y0 = browser.execute_script("return armLive.project(arguments[0])", tip0)
+        cv = browser.find_element("id", "scene")
+        w, h = cv.size["width"], cv.size["height"]
+        drag = ActionChains(browser)
+        drag.move_to_element_with_offset(cv, round(x0 - w / 2), round(y0 - h / 2)).click_and_hold()
+        for _ in range(10):  # 60 px right and 60 px down, in steps
+            drag.move_by_offset(6, 6).pause(0.05)
+        drag.release().perform()
+
+        def moved():
+            tip = browser.execute_script("return armLive.S.world.stylus_tip[0]")
+            return np.linalg.norm(np.subtract(tip, tip0)) > 0.02 and tip
+
+        tip1 = wait_until("the arm to follow the drag", moved, timeout=30)
+        assert browser.execute_script("return armLive.hand().sent") > 0
+        # The tip went the way it was dragged on the screen.
+        x1, y1 = browser.execute_script("return armLive.project(arguments[0])", tip1)
+        assert (x1 - x0) * 60 + (y1 - y0) * 60 > 0.5 * 60 * np.hypot(60, 60) * 0.5, (x0, y0, x1, y1)
+        errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+        assert errors == [], errors
+    finally:
+        run.stop()
+    # Stopped (SIGTERM, as Ctrl-C): the demonstration so far is kept, its tip path moved.
+    msgs, _ = recording(rec)
+    z = [m.pose.position for m in msgs["/tip_pose"].values()]
+    first = np.array([z[0].x, z[0].y, z[0].z])
+    assert max(np.linalg.norm(np.array([p.x, p.y, p.z]) - first) for p in z) > 0.02
+    assert len(msgs["/episode"]) == 2
+
+
+def test_the_page_takes_no_hand_unless_the_run_opens_it(tmp_path):
+    port = free_pair()
+    addr = f"127.0.0.1:{port}"
+    serve = Cli("sim", "serve", "--live", addr)
+    try:
+        status, text = post_hand(addr, {"x": 0.1, "y": 0.0, "z": 0.1})
+        assert status == 403 and "teach --hand page" in text, (status, text)
+        # Without its header (what another site's form would send) it is not even read.
+        assert post_hand(addr, {"x": 0.1, "y": 0.0, "z": 0.1}, header=False)[0] == 405
+    finally:
+        serve.stop()
 
 
 def test_the_page_reconnects_when_the_server_restarts(browser, tmp_path):

@@ -7,6 +7,7 @@ const JOINT_COLOURS = ['#4fc3f7', '#aed581', '#ffb74d', '#f06292'];
 const ARM_COLOUR = [255, 140, 0];
 const KEEP_MS = 30000; // live history kept
 const PLOT_MS = 10000; // plot window
+const HANDLE_PX = 14; // radius of the tip's handle when the page's hand is open
 
 const S = {
   mode: null, session: null, info: null, connected: false,
@@ -16,6 +17,7 @@ const S = {
   view: { az: -2.3, el: 0.45, dist: 0.75, target: [0.11, 0, 0.09] },
   player: { playing: false, speed: 1, start: 0, end: 0, cur: 0, last: null },
   imgShown: null,
+  hand: { open: false, drag: null, inFlight: false, next: null, sent: 0, refused: null },
 };
 
 const $ = (id) => document.getElementById(id);
@@ -165,6 +167,11 @@ function drawScene() {
     const [x, y] = proj(c, pose[0]);
     ctx.fillStyle = name === 'stylus_tip' ? '#ff1744' : '#cfd8dc';
     ctx.beginPath(); ctx.arc(x, y, name === 'stylus_tip' ? 4 : 3, 0, 2 * Math.PI); ctx.fill();
+  }
+  if (S.hand.open && world.stylus_tip) { // the handle a user drags the tip by
+    const [x, y] = proj(c, world.stylus_tip[0]);
+    ctx.strokeStyle = '#ff1744'; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.arc(x, y, HANDLE_PX, 0, 2 * Math.PI); ctx.stroke();
   }
   S.world = world;
 }
@@ -339,6 +346,7 @@ function take(e) {
         if (e.mode === 'replay') loadRecording();
       }
       return;
+    case 'hand': S.hand.open = !!e.open; $('mode').textContent = 'teach: drag the red tip'; break;
     case 'tfs': for (const [parent, child, p, q] of e.f) S.tfs[child] = [parent, p, q]; break;
     case 'js': S.cycles += 1; // falls through
     case 'jc': case 'tf': case 'tip': case 'ann': case 'img': case 'health': {
@@ -385,17 +393,53 @@ function showConn() {
 }
 
 // ---------- input ----------
+// The base-frame point under CSS pixel (x, y) of the 3-D view at depth `z` along the view.
+function unproject(c, x, y, z) {
+  const a = ((x - c.W / 2) * z) / c.focal, b = (-(y - c.H / 2) * z) / c.focal;
+  return [0, 1, 2].map((i) => c.eye[i] + c.f[i] * z + c.r[i] * a + c.u[i] * b);
+}
+// Send the newest dragged tip position, one request at a time (the rest are superseded).
+function pushHand(p) {
+  const h = S.hand;
+  h.next = p;
+  if (h.inFlight) return;
+  h.inFlight = true;
+  const body = JSON.stringify({ x: p[0], y: p[1], z: p[2] });
+  h.next = null;
+  fetch('hand', { method: 'POST', headers: { 'X-Arm-Hand': '1', 'Content-Type': 'application/json' }, body })
+    .then(async (r) => {
+      if (r.ok) h.sent += 1;
+      else { h.refused = await r.text(); $('alarm').textContent = h.refused; }
+    })
+    .catch(() => {})
+    .finally(() => { h.inFlight = false; if (h.next) pushHand(h.next); });
+}
 function controls() {
   const cv = $('scene');
   let drag = null;
-  cv.addEventListener('pointerdown', (e) => { drag = [e.clientX, e.clientY]; cv.setPointerCapture(e.pointerId); });
+  cv.addEventListener('pointerdown', (e) => {
+    cv.setPointerCapture(e.pointerId);
+    const tip = S.world && S.world.stylus_tip;
+    if (S.hand.open && tip) {
+      const c = camera(cv.clientWidth, cv.clientHeight);
+      const [x, y] = proj(c, tip[0]);
+      if (Math.hypot(e.offsetX - x, e.offsetY - y) <= HANDLE_PX + 4) {
+        // Drag the tip in the plane through it facing the view.
+        S.hand.drag = { z: dot(sub(tip[0], c.eye), c.f), c };
+        return;
+      }
+    }
+    drag = [e.clientX, e.clientY];
+  });
   cv.addEventListener('pointermove', (e) => {
+    const hd = S.hand.drag;
+    if (hd) { pushHand(unproject(hd.c, e.offsetX, e.offsetY, hd.z)); return; }
     if (!drag) return;
     S.view.az -= (e.clientX - drag[0]) * 0.01;
     S.view.el = Math.max(-1.5, Math.min(1.5, S.view.el + (e.clientY - drag[1]) * 0.01));
     drag = [e.clientX, e.clientY]; S.dirty = true;
   });
-  cv.addEventListener('pointerup', () => { drag = null; });
+  cv.addEventListener('pointerup', () => { drag = null; S.hand.drag = null; });
   cv.addEventListener('wheel', (e) => {
     e.preventDefault();
     S.view.dist = Math.max(0.1, Math.min(5, S.view.dist * Math.exp(e.deltaY * 0.001)));
@@ -427,6 +471,7 @@ window.armLive = {
   shown: () => S.shown,
   seek,
   latency: () => ({ n: S.lat.length, median: median(S.lat) }),
+  hand: () => ({ open: S.hand.open, sent: S.hand.sent, refused: S.hand.refused }),
 };
 
 controls();
