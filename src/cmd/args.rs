@@ -67,8 +67,8 @@ pub struct SessionArgs {
     /// included); a run that is killed leaves FILE.mcap.partial for `arm-cli recover`.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
-    /// Replace --record's file if it exists.
-    #[arg(long, requires = "record")]
+    /// Replace --record's file (teach: --out's) if it exists.
+    #[arg(long)]
     pub force: bool,
     /// Where to run: the simulated arm by default.
     #[command(flatten)]

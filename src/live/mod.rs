@@ -328,7 +328,11 @@ mod tests {
         pages.open_hand();
         assert_eq!(&*rx.try_recv().unwrap(), r#"{"k":"hand","open":true}"#);
         pages.hand().push([0.1, 0.0, 0.1]).unwrap();
-        for bad in [[f64::NAN, 0.0, 0.0], [0.0, f64::INFINITY, 0.0], [0.0, 0.0, 3.0]] {
+        for bad in [
+            [f64::NAN, 0.0, 0.0],
+            [0.0, f64::INFINITY, 0.0],
+            [0.0, 0.0, 3.0],
+        ] {
             assert!(pages.hand().push(bad).is_err(), "{bad:?}");
         }
         pages.hand().push([0.12, 0.01, 0.1]).unwrap();

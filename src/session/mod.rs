@@ -581,9 +581,9 @@ impl Session {
                     .context("the recording failed; the demonstration so far is lost")?;
             }
             samples.push((t, m));
-            if how.camera_hz > 0.0
-                && (tk * how.camera_hz).floor() != ((tk - dt) * how.camera_hz).floor()
-            {
+            // Camera frame n is due at sample k when floor(k * camera_hz / rate) reaches n.
+            let frame = |k: f64| (k * how.camera_hz / how.rate_hz + 1e-9).floor();
+            if how.camera_hz > 0.0 && (k == 0 || frame(k as f64) != frame(k as f64 - 1.0)) {
                 self.look_and_record()?;
             }
             if each(t, &m).is_break() {

@@ -189,3 +189,37 @@ fn teach_and_replay_refuse_bad_settings_saying_what_to_do() {
     let e = fails(&["replay", "--fast"]);
     assert!(e.contains("recording"), "{e}");
 }
+
+#[test]
+fn teach_records_the_rendered_camera_at_its_rate() {
+    let dir = tmp("teach-camera");
+    let demo = dir.join("cam.mcap");
+    arm_cli_json(&[
+        "teach",
+        "--out",
+        demo.to_str().unwrap(),
+        "--fast",
+        "--json",
+        "--seconds",
+        "2",
+        "--camera-hz",
+        "5",
+    ]);
+    let msgs = messages(&demo);
+    let images = msgs
+        .iter()
+        .filter(|m| m.0 == "/camera/image/compressed")
+        .count();
+    // 0, 0.2, ..., 2.0 s.
+    assert_eq!(images, 11);
+    let e = fails(&[
+        "teach",
+        "--out",
+        demo.to_str().unwrap(),
+        "--force",
+        "--fast",
+        "--camera-hz",
+        "500",
+    ]);
+    assert!(e.contains("camera_hz"), "{e}");
+}
