@@ -75,7 +75,7 @@ def main():
             handles.append(driver.current_window_handle)
         print(f"10 tabs opened in {time.perf_counter() - t_open:.1f} s", flush=True)
         warm.stop()
-        run = Cli("circle", "--json", "--live", addr, wait_for="live:")
+        run = Cli("circle", "--json", "--linger", "0", "--live", addr, wait_for="live:")
         watched = json.loads(run.wait(300))["run"]
         lat, pages, active = [], 0, None
         for h in handles:

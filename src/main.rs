@@ -11,6 +11,10 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// After a run with --live, keep serving the page this many seconds (0: exit at once)
+    /// [default: until Ctrl-C].
+    #[arg(long, global = true, value_name = "S")]
+    linger: Option<f64>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -86,6 +90,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let linger = cli.linger;
     let result = match cli.command {
         Command::Scan(a) => arm::cmd::hw::scan(&a),
         Command::Sim(a) => arm::cmd::hw::sim(&a),
@@ -122,11 +127,13 @@ fn main() -> ExitCode {
         Command::Detect(a) => arm::cmd::detect::run(&a),
         Command::View(a) => arm::cmd::live::view(&a),
     };
+    if let Err(e) = &result {
+        // Said before the page lingers, so that the failure is not hidden behind it.
+        eprintln!("arm-cli: {}", arm::cmd::error_line(e));
+    }
+    arm::live::linger(linger);
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("arm-cli: {}", arm::cmd::error_line(&e));
-            ExitCode::FAILURE
-        }
+        Err(_) => ExitCode::FAILURE,
     }
 }

@@ -444,10 +444,8 @@ fn serve(args: &ServeArgs) -> Result<()> {
     println!("{}", server.path());
     std::io::stdout().flush()?;
     eprintln!("serving {what} on {}; Ctrl-C stops", server.path());
-    let stop = Arc::new(AtomicBool::new(false));
-    let s = stop.clone();
-    ctrlc::set_handler(move || s.store(true, Ordering::Relaxed))
-        .context("installing the Ctrl-C handler")?;
+    // The process's one Ctrl-C handler (so that nothing lingers after Ctrl-C).
+    let stop = crate::tasks::run_circle::interrupt_flag();
     let mut watch = crate::cmd::live::bus_watcher(&args.live)?;
     let plugs = plug_commands();
     let stats = server.run_watched(

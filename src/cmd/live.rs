@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 use anyhow::{Context, Result, bail};
 use arm_core::ArmModel;
@@ -36,8 +36,9 @@ impl LiveArgs {
         };
         let live = Live::start(addr, model)?;
         eprintln!(
-            "live: http://{}/ (page), ws://{} (Foxglove WebSocket)",
-            live.page_addr, live.foxglove_addr
+            "live: {} (page), ws://{} (Foxglove WebSocket)",
+            live::page_urls(live.page_addr).join(" or "),
+            live.foxglove_addr
         );
         Ok(Some(live))
     }
@@ -179,10 +180,8 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         "playing {} at http://{addr}/; Ctrl-C stops",
         args.file.display()
     );
-    let stop = Arc::new(AtomicBool::new(false));
-    let s = stop.clone();
-    ctrlc::set_handler(move || s.store(true, Ordering::Relaxed))
-        .context("installing the Ctrl-C handler")?;
+    // The process's one Ctrl-C handler (so that nothing lingers after Ctrl-C).
+    let stop = crate::tasks::run_circle::interrupt_flag();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(std::time::Duration::from_millis(100));
     }

@@ -320,6 +320,15 @@ fn handle(stream: TcpStream, path: &str, mode: &Mode, pages: &Pages) -> std::io:
         ("/recording", Mode::Replay(json)) => {
             respond(stream, "200 OK", "application/json", json.as_bytes())
         }
+        ("/recording", Mode::Live) => match pages.recording() {
+            Some(json) => respond(stream, "200 OK", "application/json", json.as_bytes()),
+            None => respond(
+                stream,
+                "404 Not Found",
+                "text/plain",
+                b"the run is not over",
+            ),
+        },
         ("/favicon.ico", _) => respond(stream, "204 No Content", "text/plain", b""),
         _ => respond(stream, "404 Not Found", "text/plain", b"not found"),
     }

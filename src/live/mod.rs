@@ -139,6 +139,8 @@ impl HandInbox {
 pub struct Pages {
     inner: Mutex<PagesInner>,
     hand: HandInbox,
+    /// The whole run as `/recording` serves it, once the run has ended (recorded to a file).
+    recording: Mutex<Option<Arc<String>>>,
 }
 
 #[derive(Debug, Default)]
@@ -198,11 +200,105 @@ impl Pages {
         self.broadcast(&e);
     }
 
+    /// The run has ended: pages are told (the page says "run ended"); with the run's
+    /// recording (`/recording`'s JSON document) they switch to playing the whole run.
+    pub fn end_run(&self, recording: Option<String>) {
+        let event: Arc<str> = match recording {
+            Some(json) => {
+                *self
+                    .recording
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner) = Some(Arc::new(json));
+                let mut info: serde_json::Value =
+                    serde_json::from_str(&events::info_event("replay")).unwrap_or_default();
+                info["ended"] = serde_json::Value::Bool(true);
+                Arc::from(info.to_string())
+            }
+            None => Arc::from(r#"{"k":"ended"}"#),
+        };
+        let key = if self.recording().is_some() {
+            "info"
+        } else {
+            "ended"
+        };
+        self.latch(key, event.clone());
+        self.broadcast(&event);
+    }
+
+    /// The ended run's recording as `/recording` serves it.
+    #[must_use]
+    pub fn recording(&self) -> Option<Arc<String>> {
+        self.recording
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+
     /// Pages connected now.
     #[must_use]
     pub fn count(&self) -> usize {
         let g = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
         g.clients.len()
+    }
+}
+
+/// The page addresses this process serves (every [`Live::start`]).
+fn served() -> &'static Mutex<Vec<SocketAddr>> {
+    static SERVED: std::sync::OnceLock<Mutex<Vec<SocketAddr>>> = std::sync::OnceLock::new();
+    SERVED.get_or_init(|| Mutex::new(Vec::new()))
+}
+
+/// The URLs another device can open for a page bound to `addr`: for an unspecified address
+/// (`0.0.0.0`, `::`) the machine's own (its outgoing interface's address and its host
+/// name), else `addr` itself.
+#[must_use]
+pub fn page_urls(addr: SocketAddr) -> Vec<String> {
+    if !addr.ip().is_unspecified() {
+        return vec![format!("http://{addr}/")];
+    }
+    let port = addr.port();
+    let mut urls = Vec::new();
+    // The address of the interface a packet out would leave by (nothing is sent).
+    if let Ok(sock) = std::net::UdpSocket::bind("0.0.0.0:0")
+        && sock.connect("192.0.2.1:9").is_ok()
+        && let Ok(local) = sock.local_addr()
+        && !local.ip().is_unspecified()
+    {
+        urls.push(format!("http://{}:{port}/", local.ip()));
+    }
+    if let Ok(name) = std::fs::read_to_string("/proc/sys/kernel/hostname") {
+        let name = name.trim();
+        if !name.is_empty() {
+            urls.push(format!("http://{name}:{port}/"));
+        }
+    }
+    urls.push(format!("http://127.0.0.1:{port}/"));
+    urls
+}
+
+/// After the command: when it served the live page and was not stopped by Ctrl-C, keep
+/// serving (the page shows the ended run) until Ctrl-C, or for `seconds` when given.
+pub fn linger(seconds: Option<f64>) {
+    let addrs = served()
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .clone();
+    let stop = crate::tasks::run_circle::interrupt_flag();
+    let Some(first) = addrs.first() else { return };
+    if stop.load(Ordering::Relaxed) || seconds.is_some_and(|s| s.is_nan() || s <= 0.0) {
+        return;
+    }
+    let urls = page_urls(*first).join(" or ");
+    match seconds {
+        Some(s) => eprintln!("run ended; the page keeps showing it at {urls} for {s} s"),
+        None => eprintln!(
+            "run ended; the page keeps showing it at {urls} until Ctrl-C (--linger 0: exit at once)"
+        ),
+    }
+    let until =
+        seconds.map(|s| std::time::Instant::now() + std::time::Duration::from_secs_f64(s.min(1e6)));
+    while !stop.load(Ordering::Relaxed) && until.is_none_or(|u| std::time::Instant::now() < u) {
+        std::thread::sleep(std::time::Duration::from_millis(100));
     }
 }
 
@@ -227,6 +323,10 @@ impl Live {
         let fox_addr = SocketAddr::new(page_addr.ip(), page_addr.port().wrapping_add(1));
         let fox = foxglove::FoxgloveSink::start(fox_addr)?;
         pages.latch("info", events::info_event("live").into());
+        served()
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .push(page_addr);
         let (mut tap, rx) = LiveTap::channel(TAP_CAPACITY);
         tap.pages = Some(pages.clone());
         let model = *model;
@@ -289,8 +389,9 @@ pub fn recorder(
         Some(addr) => {
             let live = Live::start(addr, model)?;
             eprintln!(
-                "live: http://{}/ (page), ws://{} (Foxglove WebSocket)",
-                live.page_addr, live.foxglove_addr
+                "live: {} (page), ws://{} (Foxglove WebSocket)",
+                page_urls(live.page_addr).join(" or "),
+                live.foxglove_addr
             );
             Some(live.tap())
         }
@@ -317,6 +418,41 @@ mod tests {
             wall_ns: 1,
             data: Arc::from(&[0u8][..]),
         }
+    }
+
+    #[test]
+    fn a_page_on_every_interface_is_named_by_addresses_another_device_can_open() {
+        let any: SocketAddr = "0.0.0.0:8090".parse().unwrap();
+        let urls = page_urls(any);
+        assert!(!urls.is_empty());
+        assert!(
+            urls.iter()
+                .all(|u| !u.contains("0.0.0.0") && u.ends_with(":8090/")),
+            "{urls:?}"
+        );
+        let one: SocketAddr = "127.0.0.1:8091".parse().unwrap();
+        assert_eq!(page_urls(one), ["http://127.0.0.1:8091/"]);
+    }
+
+    #[test]
+    fn an_ended_run_is_served_whole_and_announced() {
+        let pages = Pages::default();
+        let rx = pages.subscribe();
+        pages.end_run(Some("{\"events\":[]}".to_owned()));
+        assert_eq!(
+            pages.recording().as_deref().map(String::as_str),
+            Some("{\"events\":[]}")
+        );
+        let e: serde_json::Value = serde_json::from_str(&rx.try_recv().unwrap()).unwrap();
+        assert_eq!(
+            (e["k"].as_str(), e["ended"].as_bool()),
+            (Some("info"), Some(true))
+        );
+        let other = Pages::default();
+        let rx = other.subscribe();
+        other.end_run(None);
+        assert_eq!(&*rx.try_recv().unwrap(), r#"{"k":"ended"}"#);
+        assert!(other.recording().is_none());
     }
 
     #[test]

@@ -718,7 +718,20 @@ impl Recorder {
     /// Write the summary and close the file; a run's recording ([`Recorder::open_run`]) is
     /// then renamed from its [`partial_path`] to its name.
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        let had_file = self.writer.is_some();
         self.close()?;
+        // The live pages play the whole run from its file now (or say it ended).
+        if let Some(pages) = self.live_pages() {
+            let path = self
+                .final_path
+                .as_ref()
+                .map_or_else(|| self.path.clone(), |(p, _)| p.clone());
+            let json = had_file
+                .then(|| crate::files::read_bytes(&path, crate::files::MAX_RECORDING_BYTES).ok())
+                .flatten()
+                .and_then(|bytes| crate::cmd::live::recording_json(&bytes, &path).ok());
+            pages.end_run(json);
+        }
         Ok(self.summary.clone())
     }
 

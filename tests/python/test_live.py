@@ -27,8 +27,9 @@ from selenium.webdriver.common.action_chains import ActionChains
 from armcli_helper import ARM_TOPICS, REPO, arm_cli
 
 ARM_RGB = (255, 140, 0)
-# The circle at 100 Hz in real time: about 10 s from start to end.
-CIRCLE = ["circle"]
+# The circle at 100 Hz in real time: about 10 s from start to end; the page is not kept
+# after the run (the linger test keeps it).
+CIRCLE = ["circle", "--linger", "0"]
 PAGE_TOPICS = ARM_TOPICS
 
 
@@ -277,6 +278,29 @@ def test_view_plays_a_recording_and_seeks_to_the_right_time(browser, tmp_path):
         assert errors == [], errors
     finally:
         view.stop()
+
+
+def test_after_the_run_the_page_keeps_serving_the_whole_run_until_ctrl_c(browser, tmp_path):
+    port = free_pair()
+    addr = f"127.0.0.1:{port}"
+    rec = tmp_path / "linger.mcap"
+    run = Cli("circle", "--fast", "--live", addr, "--record", str(rec), wait_for="run ended")
+    try:
+        browser.get("about:blank")
+        browser.get(f"http://{addr}/")
+        wait_until("the ended run", lambda: browser.execute_script(
+            "return armLive.S.ready === true && document.getElementById('mode').textContent"
+        ) == "run ended: the whole run", timeout=60)
+        msgs, start = recording(rec)
+        stamps = sorted(msgs["/joint_states"])
+        span = browser.execute_script("return [armLive.S.player.start, armLive.S.player.end]")
+        # The page plays the whole recording, first stamp to last (ms).
+        assert span[0] <= (stamps[0] / 1e6) + 1 and span[1] >= stamps[-1] / 1e6 - 1, (span, stamps[0], stamps[-1])
+        assert run.proc.poll() is None, "the page is kept until Ctrl-C"
+        run.proc.send_signal(2)  # Ctrl-C
+        assert run.proc.wait(15) == 0
+    finally:
+        run.stop()
 
 
 def post_hand(addr, body, header=True):

@@ -342,10 +342,11 @@ function take(e) {
     case 'info':
       if (e.session !== S.session) {
         S.session = e.session; S.info = e; S.mode = e.mode; reset();
-        $('mode').textContent = e.mode === 'replay' ? 'recording' : 'live run';
+        $('mode').textContent = e.ended ? 'run ended: the whole run' : e.mode === 'replay' ? 'recording' : 'live run';
         if (e.mode === 'replay') loadRecording();
       }
       return;
+    case 'ended': $('mode').textContent = 'run ended'; S.hand.open = false; S.dirty = true; return;
     case 'hand': S.hand.open = !!e.open; $('mode').textContent = 'teach: drag the red tip'; break;
     case 'tfs': for (const [parent, child, p, q] of e.f) S.tfs[child] = [parent, p, q]; break;
     case 'js': S.cycles += 1; // falls through
