@@ -33,6 +33,9 @@ enum Command {
     Move(arm::cmd::motion::MoveArgs),
     /// Move the arm to its home pose (every servo at its centre).
     Home(arm::cmd::motion::HomeArgs),
+    /// Leader and follower: one arm moved by hand (torque off), the other follows it
+    /// within its limits; latency and tracking measured.
+    Follow(arm::cmd::follow::FollowArgs),
     /// Problem 11b: find the red candies with the camera and touch each (simulated arm).
     #[cfg(feature = "vision")]
     Probe(arm::cmd::probe::ProbeArgs),
@@ -107,6 +110,7 @@ fn main() -> ExitCode {
         Command::Probe(a) => arm::cmd::probe::run(&a),
         #[cfg(feature = "vision")]
         Command::Trace(a) => arm::cmd::trace::run(&a),
+        Command::Follow(a) => arm::cmd::follow::run(&a),
         #[cfg(feature = "vision")]
         Command::Rings(a) => arm::cmd::rings::run(&a),
         #[cfg(feature = "vision")]

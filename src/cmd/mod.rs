@@ -6,6 +6,7 @@ pub mod circle;
 #[cfg(feature = "vision")]
 pub mod detect;
 pub mod doctor;
+pub mod follow;
 pub mod hw;
 pub mod kin;
 pub mod live;

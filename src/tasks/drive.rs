@@ -138,6 +138,24 @@ impl<'a> Driver<'a> {
         })
     }
 
+    /// On a driver paced on the wall clock (not `--fast`), sleep until the task's time `t`
+    /// (s) is due; returns how late it already was, s (0 when on time or not paced).
+    #[must_use]
+    pub fn pace(&self, t: f64) -> f64 {
+        if !self.realtime || !t.is_finite() {
+            return 0.0;
+        }
+        let due = self.wall0 + Duration::from_secs_f64(t.max(0.0));
+        let now = Instant::now();
+        match due.checked_duration_since(now) {
+            Some(rest) => {
+                std::thread::sleep(rest);
+                0.0
+            }
+            None => now.duration_since(due).as_secs_f64(),
+        }
+    }
+
     /// The follower's options for `cycles` at the control rate: hold on an error and on
     /// Ctrl-C, a servo alarm as [`Driver::on_alarm`] says, the whole state read.
     #[must_use]

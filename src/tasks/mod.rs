@@ -4,6 +4,7 @@
 pub mod circle;
 pub mod drive;
 pub mod figures;
+pub mod follow;
 pub mod hand;
 pub mod motion;
 pub mod plan;

@@ -53,6 +53,18 @@ pub trait ArmTarget {
     ) -> Result<FollowReport, FollowError>;
     /// Read the arm's present state without commanding anything.
     fn read(&mut self) -> Result<JointSample>;
+    /// Read the joint angles alone (rad), the quickest read.
+    fn positions(&mut self) -> Result<Joints>;
+    /// Send one goal (rad) to every joint, checked against the calibration's limits
+    /// ([`Arm::command`]); for a loop that computes its goals as it goes.
+    fn command(&mut self, q: &Joints) -> Result<()>;
+    /// Turn every joint's torque off (the arm can be moved by hand).
+    fn torque_off(&mut self) -> Result<()>;
+    /// The bus's clock, s: virtual on the simulator, the wall clock on a port.
+    fn now(&self) -> f64;
+    /// Wait until the bus's clock reads `t` s (the simulator's clock advances at once;
+    /// a port sleeps).
+    fn sleep_until(&mut self, t: f64);
     /// The simulator behind a simulated arm (`None` for a real one).
     fn sim(&mut self) -> Option<&mut ServoBus>;
     /// Put the simulated arm at `q` instantly (an error on a real arm).
@@ -120,6 +132,37 @@ impl<T: MaybeSim> ArmTarget for HwTarget<T> {
     fn read(&mut self) -> Result<JointSample> {
         let s = self.arm.state().context("cannot read the arm's state")?;
         Ok(joint_sample(&s))
+    }
+
+    fn positions(&mut self) -> Result<Joints> {
+        self.arm
+            .positions()
+            .map_err(|e| anyhow::anyhow!("cannot read the arm's positions: {e}"))
+    }
+
+    fn command(&mut self, q: &Joints) -> Result<()> {
+        self.arm
+            .command(q)
+            .map_err(|e| anyhow::anyhow!("cannot send the goal: {e}"))
+    }
+
+    fn torque_off(&mut self) -> Result<()> {
+        self.arm
+            .torque_off()
+            .map_err(|e| anyhow::anyhow!("cannot turn the torque off: {e}"))
+    }
+
+    fn now(&self) -> f64 {
+        self.arm.now()
+    }
+
+    fn sleep_until(&mut self, t: f64) {
+        if t.is_finite() && t >= 0.0 {
+            self.arm
+                .bus_mut()
+                .transport_mut()
+                .sleep_until(std::time::Duration::from_secs_f64(t));
+        }
     }
 
     fn sim(&mut self) -> Option<&mut ServoBus> {

@@ -2,6 +2,7 @@
 
 mod app;
 mod docs;
+mod follow;
 mod hostile;
 mod kinematics;
 mod marks;
