@@ -36,7 +36,7 @@ impl ScriptedHand {
             .chain(std::iter::once(self.start))
             .collect();
         let segments = (pts.len() - 1) as f64;
-        if !(self.duration > 0.0) || !t.is_finite() || t <= 0.0 {
+        if self.duration.is_nan() || self.duration <= 0.0 || !t.is_finite() || t <= 0.0 {
             return self.start;
         }
         let u = (t / self.duration).min(1.0) * segments;
