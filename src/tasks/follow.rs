@@ -39,6 +39,9 @@ const BEHIND_RAD: f64 = 0.2;
 const BEHIND_S: f64 = 0.3;
 /// A cycle that starts this late on the wall clock stops the run, s.
 const LATE_S: f64 = 0.1;
+/// Length of the scripted hand's path on a simulated leader, s (repeated for longer runs:
+/// it ends where it starts, at rest).
+pub const HAND_PATH_S: f64 = 10.0;
 /// Failed reads in a row (of either arm) that stop the run.
 const MAX_FAILED_READS: u32 = 3;
 
@@ -269,7 +272,7 @@ impl Task for FollowTask {
             .position;
         let hand = leader_sim.then_some(ScriptedHand {
             start: q0,
-            duration: self.seconds,
+            duration: HAND_PATH_S,
         });
         // The follower goes to where the leader is with a planned move (limits, speeds and
         // the table checked) before following.
@@ -332,7 +335,7 @@ impl Task for FollowTask {
                 leader.sleep_until(l0 + t);
                 if let Some(h) = &hand {
                     if let Some(sim) = leader.sim() {
-                        sim.move_by_hand(&h.at(t));
+                        sim.move_by_hand(&h.at(t.rem_euclid(HAND_PATH_S)));
                     }
                 }
                 let wall = Instant::now();
