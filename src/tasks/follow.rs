@@ -253,23 +253,43 @@ impl Task for FollowTask {
         Ok(FollowPlan { leader })
     }
 
-    #[allow(
-        clippy::too_many_lines,
-        reason = "one control loop, read top to bottom"
-    )]
     fn run(&self, plan: FollowPlan, s: &mut Session) -> Result<FollowReport> {
         let model = *s.model();
-        let table_z = s.table_z;
-        let period = 1.0 / self.rate_hz;
         let mut leader = open_target(&model, &plan.leader).context("cannot open the leader arm")?;
         leader
             .torque_off()
             .context("cannot turn the leader's torque off")?;
-        let leader_sim = leader.sim().is_some();
         let q0 = leader
             .read()
             .context("cannot read the leader arm")?
             .position;
+        self.follow_leader(s, leader.as_mut(), &q0)
+    }
+}
+
+impl FollowTask {
+    /// Follow `leader` (torque off, read at `q0`; a simulated one is moved by the
+    /// scripted hand) with the session's arm for [`FollowTask::seconds`].
+    ///
+    /// # Errors
+    /// The leader's pose below the table, a follower that cannot get there, a leader or
+    /// follower that cannot be read three cycles in a row, a follower that falls behind,
+    /// a recording that fails, Ctrl-C (the follower holds its position).
+    #[allow(
+        clippy::too_many_lines,
+        reason = "one control loop, read top to bottom"
+    )]
+    pub fn follow_leader(
+        &self,
+        s: &mut Session,
+        leader: &mut dyn crate::tasks::target::ArmTarget,
+        q0: &Joints,
+    ) -> Result<FollowReport> {
+        let q0 = *q0;
+        let model = *s.model();
+        let table_z = s.table_z;
+        let period = 1.0 / self.rate_hz;
+        let leader_sim = leader.sim().is_some();
         let hand = leader_sim.then_some(ScriptedHand {
             start: q0,
             duration: HAND_PATH_S,
@@ -556,6 +576,42 @@ mod tests {
         let to = from + Joints::new(0.001, -0.001, 0.001, 0.0);
         let (g, kind) = guard_goal(&model, &cal, 0.0, 0.01, &from, &to);
         assert_eq!((g, kind), (to, Guarded::Free));
+    }
+
+    #[test]
+    fn a_leader_that_stops_answering_ends_the_run_with_an_error_the_follower_holding() {
+        use crate::tasks::spec::Outputs;
+        let model = ArmModel::dtu();
+        let out = Outputs {
+            fast: true,
+            ..Outputs::default()
+        };
+        let spec = TargetSpec::default();
+        let mut s = Session::open(&model, &spec, &out, "follow", String::new()).unwrap();
+        let mut leader = open_target(&model, &spec).unwrap();
+        leader.torque_off().unwrap();
+        let q0 = leader.read().unwrap().position;
+        // From now on the leader's servos never answer.
+        leader.sim().unwrap().set_faults(arm_hw::sim::Faults {
+            missing_reply: 1.0,
+            ..arm_hw::sim::Faults::default()
+        });
+        let task = FollowTask::default();
+        let t0 = Instant::now();
+        let e = task
+            .follow_leader(&mut s, leader.as_mut(), &q0)
+            .unwrap_err();
+        let e = format!("{e:#}");
+        assert!(
+            e.contains("cannot read the leader arm (3 cycles in a row"),
+            "{e}"
+        );
+        assert!(e.contains("the follower holds"), "{e}");
+        assert!(t0.elapsed().as_secs() < 30, "it took {:?}", t0.elapsed());
+        // The follower was not sent anywhere: it holds where it started.
+        let here = s.read().unwrap().position;
+        assert!((here - q0).amax() < 0.01, "{here:?} vs {q0:?}");
+        s.end::<()>(Ok(())).unwrap();
     }
 
     #[test]
