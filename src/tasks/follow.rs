@@ -333,129 +333,139 @@ impl FollowTask {
                     },
                 )?;
             }
-            let mut last_health: Option<f64> = None;
-            for k in 0..n {
-                let t = k as f64 * period;
-                if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                    d.target.stop();
-                    d.t = t_start + t;
-                    bail!("stopped by Ctrl-C at t = {t:.2} s; the follower holds its position");
-                }
-                let late = d.pace(t_start + t);
-                if late > LATE_S {
-                    d.target.stop();
-                    bail!(
-                        "the follower fell behind: cycle {k} started {:.0} ms late on the wall clock (the host is too slow for --rate {}); it holds its position",
-                        late * 1000.0,
-                        self.rate_hz
-                    );
-                }
-                // Both buses' clocks advance together (virtual on a simulator).
-                d.target.sleep_until(f0 + t);
-                leader.sleep_until(l0 + t);
-                if let Some(h) = &hand {
-                    if let Some(sim) = leader.sim() {
-                        sim.move_by_hand(&h.at(t.rem_euclid(HAND_PATH_S)));
+            // The episode's end is marked however the loop ends (Ctrl-C, an error), so
+            // that the recording's marks pair.
+            let mut last_t = 0.0;
+            let looped = (|| -> Result<()> {
+                let mut last_health: Option<f64> = None;
+                for k in 0..n {
+                    let t = k as f64 * period;
+                    last_t = t;
+                    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        d.target.stop();
+                        d.t = t_start + t;
+                        bail!("stopped by Ctrl-C at t = {t:.2} s; the follower holds its position");
                     }
-                }
-                let wall = Instant::now();
-                let lv0 = leader.now();
-                let read = leader.positions();
-                let lv1 = leader.now();
-                let lead = match read {
-                    Ok(m) => m,
-                    Err(e) => {
-                        failed += 1;
-                        fails_in_a_row += 1;
-                        if fails_in_a_row >= MAX_FAILED_READS {
-                            d.target.stop();
-                            return Err(e.context(format!(
-                                "cannot read the leader arm ({fails_in_a_row} cycles in a row, at t = {t:.2} s); the follower holds its position"
-                            )));
-                        }
-                        continue;
-                    }
-                };
-                let (g, kind) = guard_goal(&model, &cal, table_z, period, &goal, &lead);
-                match kind {
-                    Guarded::Free => {}
-                    Guarded::Clamped => clamped += 1,
-                    Guarded::Refused => refused += 1,
-                }
-                let fv0 = d.target.now();
-                if let Err(e) = d.target.command(&g) {
-                    d.target.stop();
-                    return Err(e.context(format!(
-                        "at t = {t:.2} s; the follower holds its position"
-                    )));
-                }
-                let fv1 = d.target.now();
-                let host = wall.elapsed().as_secs_f64();
-                let bus = if leader_sim { lv1 - lv0 } else { 0.0 }
-                    + if follower_sim { fv1 - fv0 } else { 0.0 };
-                lat.push((host + bus) * 1000.0);
-                lat_host.push(host * 1000.0);
-                lat_bus.push(bus * 1000.0);
-                goal = g;
-                d.q = g;
-                cycles = k + 1;
-                let measured = match d.target.read() {
-                    Ok(m) => m,
-                    Err(e) => {
-                        failed += 1;
-                        fails_in_a_row += 1;
-                        if fails_in_a_row >= MAX_FAILED_READS {
-                            d.target.stop();
-                            return Err(e.context(format!(
-                                "cannot read the follower arm ({fails_in_a_row} cycles in a row, at t = {t:.2} s); it holds its position"
-                            )));
-                        }
-                        continue;
-                    }
-                };
-                fails_in_a_row = 0;
-                let off = (measured.position - g).amax();
-                if off > BEHIND_RAD {
-                    let since = *behind_since.get_or_insert(t);
-                    if t - since >= BEHIND_S {
+                    let late = d.pace(t_start + t);
+                    if late > LATE_S {
                         d.target.stop();
                         bail!(
-                            "the follower fell behind: a joint stayed {:.1} deg or more from its goal for {:.1} s (at t = {t:.2} s); check its power, load and speed limits (max_speed); it holds its position",
-                            BEHIND_RAD.to_degrees(),
-                            BEHIND_S
+                            "the follower fell behind: cycle {k} started {:.0} ms late on the wall clock (the host is too slow for --rate {}); it holds its position",
+                            late * 1000.0,
+                            self.rate_hz
                         );
                     }
-                } else {
-                    behind_since = None;
-                }
-                if t >= SETTLE_S {
-                    let dq = measured.position - lead;
-                    diffs.push(core::array::from_fn(|j| dq[j].to_degrees()));
-                }
-                if let Some(rec) = d.recorder.as_deref_mut() {
-                    let at = stamp(t_start + t);
-                    let action = JointSample::still(lead);
-                    rec.record_cycle(at, &action, &measured)
-                        .context("the recording failed")?;
-                    if last_health.is_none_or(|l| t - l >= crate::tasks::drive::HEALTH_PERIOD_S) {
-                        rec.record_health(at, &d.target.health())
+                    // Both buses' clocks advance together (virtual on a simulator).
+                    d.target.sleep_until(f0 + t);
+                    leader.sleep_until(l0 + t);
+                    if let Some(h) = &hand {
+                        if let Some(sim) = leader.sim() {
+                            sim.move_by_hand(&h.at(t.rem_euclid(HAND_PATH_S)));
+                        }
+                    }
+                    let wall = Instant::now();
+                    let lv0 = leader.now();
+                    let read = leader.positions();
+                    let lv1 = leader.now();
+                    let lead = match read {
+                        Ok(m) => m,
+                        Err(e) => {
+                            failed += 1;
+                            fails_in_a_row += 1;
+                            if fails_in_a_row >= MAX_FAILED_READS {
+                                d.target.stop();
+                                return Err(e.context(format!(
+                                    "cannot read the leader arm ({fails_in_a_row} cycles in a row, at t = {t:.2} s); the follower holds its position"
+                                )));
+                            }
+                            continue;
+                        }
+                    };
+                    let (g, kind) = guard_goal(&model, &cal, table_z, period, &goal, &lead);
+                    match kind {
+                        Guarded::Free => {}
+                        Guarded::Clamped => clamped += 1,
+                        Guarded::Refused => refused += 1,
+                    }
+                    let fv0 = d.target.now();
+                    if let Err(e) = d.target.command(&g) {
+                        d.target.stop();
+                        return Err(e.context(format!(
+                            "at t = {t:.2} s; the follower holds its position"
+                        )));
+                    }
+                    let fv1 = d.target.now();
+                    let host = wall.elapsed().as_secs_f64();
+                    let bus = if leader_sim { lv1 - lv0 } else { 0.0 }
+                        + if follower_sim { fv1 - fv0 } else { 0.0 };
+                    lat.push((host + bus) * 1000.0);
+                    lat_host.push(host * 1000.0);
+                    lat_bus.push(bus * 1000.0);
+                    goal = g;
+                    d.q = g;
+                    cycles = k + 1;
+                    let measured = match d.target.read() {
+                        Ok(m) => m,
+                        Err(e) => {
+                            failed += 1;
+                            fails_in_a_row += 1;
+                            if fails_in_a_row >= MAX_FAILED_READS {
+                                d.target.stop();
+                                return Err(e.context(format!(
+                                    "cannot read the follower arm ({fails_in_a_row} cycles in a row, at t = {t:.2} s); it holds its position"
+                                )));
+                            }
+                            continue;
+                        }
+                    };
+                    fails_in_a_row = 0;
+                    let off = (measured.position - g).amax();
+                    if off > BEHIND_RAD {
+                        let since = *behind_since.get_or_insert(t);
+                        if t - since >= BEHIND_S {
+                            d.target.stop();
+                            bail!(
+                                "the follower fell behind: a joint stayed {:.1} deg or more from its goal for {:.1} s (at t = {t:.2} s); check its power, load and speed limits (max_speed); it holds its position",
+                                BEHIND_RAD.to_degrees(),
+                                BEHIND_S
+                            );
+                        }
+                    } else {
+                        behind_since = None;
+                    }
+                    if t >= SETTLE_S {
+                        let dq = measured.position - lead;
+                        diffs.push(core::array::from_fn(|j| dq[j].to_degrees()));
+                    }
+                    if let Some(rec) = d.recorder.as_deref_mut() {
+                        let at = stamp(t_start + t);
+                        let action = JointSample::still(lead);
+                        rec.record_cycle(at, &action, &measured)
                             .context("the recording failed")?;
-                        last_health = Some(t);
+                        if last_health.is_none_or(|l| t - l >= crate::tasks::drive::HEALTH_PERIOD_S) {
+                            rec.record_health(at, &d.target.health())
+                                .context("the recording failed")?;
+                            last_health = Some(t);
+                        }
                     }
                 }
-            }
-            d.t = t_start + n.saturating_sub(1) as f64 * period;
+                Ok(())
+            })();
+            d.t = t_start + last_t;
             if let Some(rec) = d.recorder.as_deref_mut() {
-                rec.record_episode(
+                let marked = rec.record_episode(
                     stamp(d.t),
                     &EpisodeMark {
                         event: "end".to_owned(),
                         index: 0,
                         task: task_text.clone(),
                     },
-                )?;
+                );
+                looped?;
+                marked?;
+                return Ok(());
             }
-            Ok(())
+            looped
         })?;
         let (max, rms) = max_rms(&diffs);
         let basis = match (leader_sim, follower_sim) {

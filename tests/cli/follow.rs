@@ -118,3 +118,57 @@ fn follow_refuses_bad_settings_naming_the_option() {
         assert!(e.contains(want), "{a:?}: {e}");
     }
 }
+
+#[test]
+fn ctrl_c_stops_the_follower_and_keeps_a_readable_episode() {
+    let dir = tmp("follow-int");
+    let rec = dir.join("int.mcap");
+    let partial = dir.join("int.mcap.partial");
+    // In real time, 30 s: stopped after about a second of following.
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_arm-cli"))
+        .args([
+            "follow",
+            "--seconds",
+            "30",
+            "--record",
+            rec.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("arm-cli runs");
+    let t = std::time::Instant::now();
+    while std::fs::metadata(&partial).map_or(true, |m| m.len() < 1000) {
+        assert!(t.elapsed().as_secs() < 20, "no recording appeared");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let ok = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs")
+        .success();
+    assert!(ok);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("stopped by Ctrl-C"), "{err}");
+    assert!(t.elapsed().as_secs() < 25, "it did not stop at once");
+    // The episode's marks pair: its start and end, with the cycles between.
+    let r = read_recording(&rec).unwrap();
+    assert_eq!(r.episodes.len(), 1, "{:?}", r.episodes);
+    let (_, states) = r.episode_states(0).unwrap();
+    assert!(
+        states.len() > 50 && states.len() < 2900,
+        "{} states",
+        states.len()
+    );
+    // Both marks written (not an open episode the reader has to close).
+    let bytes = std::fs::read(&rec).unwrap();
+    let marks = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/episode")
+        .count();
+    assert_eq!(marks, 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}
