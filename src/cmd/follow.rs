@@ -69,7 +69,11 @@ pub fn run(args: &FollowArgs) -> Result<()> {
     if let Some(v) = &args.leader_calibration {
         t.leader_calibration = Some(v.clone());
     }
-    t.leader_protocol = args.session.target.protocol;
+    // A simulated leader speaks the follower's protocol (--protocol, 1 unless given) unless
+    // the task file says otherwise.
+    if args.task.is_none() || args.session.target.protocol != 1 {
+        t.leader_protocol = args.session.target.protocol;
+    }
     if let Some(v) = args.seconds {
         t.seconds = v;
     }

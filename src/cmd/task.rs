@@ -18,13 +18,13 @@ pub enum TaskCommand {
     /// Print a task's default settings as a TOML file for `--task FILE.toml`
     /// (`arm-cli task show circle > circle.toml`).
     Show {
-        /// The task: circle, probe, trace or rings.
+        /// The task: circle, probe, trace, rings or follow.
         name: String,
     },
 }
 
 /// The tasks that read `--task FILE.toml`, by name.
-pub const TASKS: [&str; 4] = ["circle", "probe", "trace", "rings"];
+pub const TASKS: [&str; 5] = ["circle", "probe", "trace", "rings", "follow"];
 
 fn file_of<T: Serialize + Default>(name: &str) -> Result<String> {
     let body = toml::to_string(&T::default())?;
@@ -44,6 +44,7 @@ fn file_of<T: Serialize + Default>(name: &str) -> Result<String> {
 pub fn show(name: &str) -> Result<String> {
     match name {
         "circle" => file_of::<crate::tasks::spec::CircleTask>(name),
+        "follow" => file_of::<crate::tasks::follow::FollowTask>(name),
         #[cfg(feature = "vision")]
         "probe" => file_of::<crate::tasks::probe::ProbeTask>(name),
         #[cfg(feature = "vision")]

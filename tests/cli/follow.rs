@@ -172,3 +172,36 @@ fn ctrl_c_stops_the_follower_and_keeps_a_readable_episode() {
     assert_eq!(marks, 2);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn follow_reads_its_settings_from_a_task_file() {
+    let dir = tmp("follow-task");
+    let file = dir.join("follow.toml");
+    let shown = crate::app::stdout_ok(&["task", "show", "follow"]);
+    let edited = shown
+        .lines()
+        .map(|l| {
+            if l.starts_with("seconds") {
+                "seconds = 2.0"
+            } else if l.starts_with("rate_hz") {
+                "rate_hz = 50.0"
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert_ne!(edited, shown.trim_end(), "{shown}");
+    std::fs::write(&file, edited).unwrap();
+    let j = arm_cli_json(&[
+        "follow",
+        "--task",
+        file.to_str().unwrap(),
+        "--fast",
+        "--json",
+    ]);
+    // 2 s at 50 Hz, both ends included.
+    assert_eq!(j["cycles"], 101, "{j}");
+    assert_eq!(j["rate_hz"], 50.0, "{j}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
