@@ -257,7 +257,7 @@ impl Task for FollowTask {
         let model = *s.model();
         let mut leader = open_target(&model, &plan.leader).context("cannot open the leader arm")?;
         leader
-            .torque_off()
+            .set_torque(false)
             .context("cannot turn the leader's torque off")?;
         let q0 = leader
             .read()
@@ -599,7 +599,7 @@ mod tests {
         let spec = TargetSpec::default();
         let mut s = Session::open(&model, &spec, &out, "follow", String::new()).unwrap();
         let mut leader = open_target(&model, &spec).unwrap();
-        leader.torque_off().unwrap();
+        leader.set_torque(false).unwrap();
         let q0 = leader.read().unwrap().position;
         // From now on the leader's servos never answer.
         leader.sim().unwrap().set_faults(arm_hw::sim::Faults {

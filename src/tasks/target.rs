@@ -58,8 +58,6 @@ pub trait ArmTarget {
     /// Send one goal (rad) to every joint, checked against the calibration's limits
     /// ([`Arm::command`]); for a loop that computes its goals as it goes.
     fn command(&mut self, q: &Joints) -> Result<()>;
-    /// Turn every joint's torque off (the arm can be moved by hand).
-    fn torque_off(&mut self) -> Result<()>;
     /// The bus's clock, s: virtual on the simulator, the wall clock on a port.
     fn now(&self) -> f64;
     /// Wait until the bus's clock reads `t` s (the simulator's clock advances at once;
@@ -71,6 +69,11 @@ pub trait ArmTarget {
     fn place(&mut self, q: &Joints) -> Result<()>;
     /// Stop safely after an error outside a motion: hold the present position.
     fn stop(&mut self);
+    /// Turn every joint's torque off (limp: moved by hand), or on holding where the arm
+    /// is (its goal written first, so that nothing jumps).
+    fn set_torque(&mut self, on: bool) -> Result<()>;
+    /// Let `seconds` pass on the arm's clock (the simulator's virtual one, or the wall's).
+    fn wait(&mut self, seconds: f64) -> Result<()>;
     /// The health watch's last reading of each joint's servo.
     fn health(&self) -> [Option<ServoReading>; 4];
     /// End the run ([`Arm::release`]): to the rest pose and torque off (`rest`), or hold;
@@ -146,12 +149,6 @@ impl<T: MaybeSim> ArmTarget for HwTarget<T> {
             .map_err(|e| anyhow::anyhow!("cannot send the goal: {e}"))
     }
 
-    fn torque_off(&mut self) -> Result<()> {
-        self.arm
-            .torque_off()
-            .map_err(|e| anyhow::anyhow!("cannot turn the torque off: {e}"))
-    }
-
     fn now(&self) -> f64 {
         self.arm.now()
     }
@@ -185,6 +182,21 @@ impl<T: MaybeSim> ArmTarget for HwTarget<T> {
 
     fn stop(&mut self) {
         self.arm.safe_stop(OnError::Hold);
+    }
+
+    fn set_torque(&mut self, on: bool) -> Result<()> {
+        if on {
+            // Goal = present first (clamped into the limits), so that nothing jumps.
+            self.arm.torque_on().context("cannot turn the torque on")
+        } else {
+            self.arm.torque_off().context("cannot turn the torque off")
+        }
+    }
+
+    fn wait(&mut self, seconds: f64) -> Result<()> {
+        self.arm
+            .wait(seconds)
+            .context("cannot wait on the arm's clock")
     }
 
     fn health(&self) -> [Option<ServoReading>; 4] {
