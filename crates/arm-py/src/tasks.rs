@@ -396,9 +396,10 @@ where
 }
 
 /// The tasks [`run_task`] runs by name (one line each: the Python list of tasks).
-const TASKS: &str = "move, circle, teach, replay, trace, rings";
+const TASKS: &str = "move, circle, teach, replay, follow, trace, rings";
 
-/// Run the task `name` (one of "move", "circle", "teach", "replay", "trace", "rings") as its `arm-cli`
+/// Run the task `name` (one of "move", "circle", "teach", "replay", "follow", "trace",
+/// "rings") as its `arm-cli`
 /// command runs it, on the simulated arm (or the arm on `port`) on the simulator's virtual
 /// clock, recording to the MCAP file `record` when given (an existing file only with `overwrite`). `task` is a dict of the task's
 /// settings (the fields of its TOML file) or a TOML file's path; the default is the
@@ -427,6 +428,7 @@ pub fn run_task<'py>(
         "circle" => run_named::<CircleTask>(py, task, &runner),
         "teach" => run_named::<arm::tasks::teach::TeachTask>(py, task, &runner),
         "replay" => run_named::<arm::tasks::replay::ReplayTask>(py, task, &runner),
+        "follow" => run_named::<arm::tasks::follow::FollowTask>(py, task, &runner),
         #[cfg(feature = "vision")]
         "trace" => run_named::<arm::tasks::trace::TraceTask>(py, task, &runner),
         #[cfg(feature = "vision")]

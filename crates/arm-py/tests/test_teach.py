@@ -23,6 +23,15 @@ def test_a_taught_episode_replays_within_3_mm(tmp_path: Path) -> None:
     assert abs(r["replay_seconds"] - 4.0) < 0.05
 
 
+def test_a_follower_keeps_within_2_degrees_of_a_simulated_leader() -> None:
+    r = armcore.run_task("follow", task={"seconds": 3, "task_text": "mirror"})
+    assert r["cycles"] == 301 and r["task_text"] == "mirror", r
+    assert r["tracking_worst_deg"] < 2.0 and len(r["tracking_max_deg"]) == 4, r
+    assert r["latency"]["median_ms"] > 0, r
+    with pytest.raises(ValueError, match="rate_hz"):
+        armcore.run_task("follow", task={"rate_hz": 0})
+
+
 def test_bad_teach_and_replay_settings_are_named(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="rate_hz"):
         armcore.run_task("teach", task={"rate_hz": -1})
