@@ -4,6 +4,8 @@
 
 pub mod cmd;
 pub mod files;
+#[cfg(feature = "lerobot")]
+pub mod lerobot;
 pub mod live;
 pub mod model_file;
 pub mod plan;

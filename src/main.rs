@@ -77,6 +77,9 @@ enum Command {
     Arms(arm::cmd::arms::ArmsArgs),
     /// Play a recording (MCAP) in the live page: play, pause, seek, speed.
     View(arm::cmd::live::ViewArgs),
+    /// Export recordings (`export lerobot`: a LeRobotDataset v3.0 for policy training).
+    #[cfg(feature = "lerobot")]
+    Export(arm::cmd::export::ExportArgs),
 }
 
 fn main() -> ExitCode {
@@ -114,6 +117,8 @@ fn main() -> ExitCode {
         #[cfg(feature = "vision")]
         Command::Detect(a) => arm::cmd::detect::run(&a),
         Command::View(a) => arm::cmd::live::view(&a),
+        #[cfg(feature = "lerobot")]
+        Command::Export(a) => arm::cmd::export::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

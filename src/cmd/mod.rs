@@ -6,6 +6,8 @@ pub mod circle;
 #[cfg(feature = "vision")]
 pub mod detect;
 pub mod doctor;
+#[cfg(feature = "lerobot")]
+pub mod export;
 pub mod hw;
 pub mod kin;
 pub mod live;

@@ -2,6 +2,8 @@
 
 mod app;
 mod docs;
+#[cfg(feature = "lerobot")]
+mod export;
 mod hostile;
 mod kinematics;
 mod marks;

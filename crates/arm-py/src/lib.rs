@@ -31,6 +31,7 @@ macro_rules! set_fields {
 mod convert;
 mod dynamics;
 mod errors;
+mod export;
 mod hw;
 mod kin;
 #[cfg(feature = "vision")]
@@ -60,5 +61,6 @@ fn _armcore(m: &Bound<'_, PyModule>) -> PyResult<()> {
     marks::register(m)?;
     tasks::register(m)?;
     session::register(m)?;
+    export::register(m)?;
     Ok(())
 }
