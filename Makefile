@@ -9,14 +9,15 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-# Debian packages the build needs (OpenCV for arm-vision, libudev for serialport) and the
-# browser the live page is tested in (Chromium and its WebDriver).
-APT_PKGS := pkg-config libudev-dev libopencv-dev clang libclang-dev chromium chromium-driver
+# Debian packages the build needs (OpenCV for arm-vision, libudev for serialport), the
+# browser the live page is tested in (Chromium and its WebDriver) and ffmpeg (the camera
+# video of `arm-cli export lerobot`, tested in tests/cli/export.rs).
+APT_PKGS := pkg-config libudev-dev libopencv-dev clang libclang-dev chromium chromium-driver ffmpeg
 
 # Crates that `cargo test` cannot link on their own (Python extension modules).
 CARGO_TEST_EXCLUDE :=
 
-.PHONY: circle test deps-system venv test-rust test-python test-wheel wheel lint bench-build fuzz-short fuzz cargo-fuzz soak
+.PHONY: lerobot-check circle test deps-system venv test-rust test-python test-wheel wheel lint bench-build fuzz-short fuzz cargo-fuzz soak
 
 deps-system:
 	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -105,3 +106,25 @@ test-wheel: wheel
 	PATH="$(abspath $(VENV))/bin:$$PATH" tests/wheel/run.sh $(DIST)
 
 test: lint test-rust bench-build test-python test-wheel fuzz-short soak
+
+# LeRobot's own loader (which needs torch, a few GB) on exports of simulated runs: its own
+# venv, $(LEROBOT_VENV); not part of `make test`. scripts/lerobot_check.py checks the
+# counts, the fps and each episode's first state against the recording.
+LEROBOT_VENV ?= .venv-lerobot
+LEROBOT_OUT ?= out/lerobot-check
+$(LEROBOT_VENV)/.installed:
+	$(PYTHON) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/python -m pip install -q --upgrade pip
+	$(LEROBOT_VENV)/bin/python -m pip install -q lerobot mcap mcap-ros2-support
+	touch $@
+
+lerobot-check: deps-system $(LEROBOT_VENV)/.installed
+	cargo build --release -p arm --bin arm-cli
+	rm -rf $(LEROBOT_OUT) && mkdir -p $(LEROBOT_OUT)
+	target/release/arm-cli circle --fast --record $(LEROBOT_OUT)/circle.mcap > /dev/null
+	target/release/arm-cli move 150 0 120 --pitch 0 --fast --record $(LEROBOT_OUT)/move.mcap > /dev/null
+	target/release/arm-cli probe --fast --record $(LEROBOT_OUT)/probe.mcap > /dev/null
+	target/release/arm-cli export lerobot $(LEROBOT_OUT)/ds $(LEROBOT_OUT)/circle.mcap $(LEROBOT_OUT)/move.mcap
+	$(LEROBOT_VENV)/bin/python scripts/lerobot_check.py $(LEROBOT_OUT)/ds $(LEROBOT_OUT)/circle.mcap $(LEROBOT_OUT)/move.mcap
+	target/release/arm-cli export lerobot $(LEROBOT_OUT)/ds-video $(LEROBOT_OUT)/probe.mcap --fps 10
+	$(LEROBOT_VENV)/bin/python scripts/lerobot_check.py $(LEROBOT_OUT)/ds-video $(LEROBOT_OUT)/probe.mcap

@@ -265,6 +265,9 @@ fn joints_type() -> DataType {
     DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, true)), 4)
 }
 
+/// An episode's rows `from..to` of the data and its task's index.
+type Span = (usize, usize, usize);
+
 /// The per-frame columns of every episode, in dataset order.
 struct Table {
     state: Vec<[f32; 4]>,
@@ -733,12 +736,12 @@ fn write_tasks(path: &Path, tasks: &[String]) -> Result<()> {
 
 fn write_episodes(
     path: &Path,
-    ranges: &[(usize, usize, usize)],
+    ranges: &[Span],
     tasks: &[String],
     fps: u32,
     video: bool,
 ) -> Result<()> {
-    let i64s = |f: &dyn Fn(usize, &(usize, usize, usize)) -> i64| -> ArrayRef {
+    let i64s = |f: &dyn Fn(usize, &Span) -> i64| -> ArrayRef {
         Arc::new(Int64Array::from_iter_values(
             ranges.iter().enumerate().map(|(e, r)| f(e, r)),
         ))

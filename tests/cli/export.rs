@@ -309,3 +309,87 @@ fn export_lerobot_refuses_bad_input_and_leaves_no_dataset() {
     assert!(!r.status.success());
     assert!(out.join("keep.txt").exists());
 }
+
+/// `(width, height)` of the first camera image of a recording, decoded here.
+fn first_image_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).expect("recording readable");
+    let m = mcap::MessageStream::new(&bytes)
+        .expect("MCAP")
+        .map(|m| m.expect("message"))
+        .find(|m| m.channel.topic == "/camera/image/compressed")
+        .expect("a camera image");
+    let im: arm::record::msgs::CompressedImage = cdr::deserialize(&m.data).expect("image");
+    let img = image::load_from_memory(&im.data).expect("decodes");
+    (img.width(), img.height())
+}
+
+#[test]
+fn export_lerobot_writes_the_camera_as_video_or_says_it_is_skipped() {
+    let d = tmp("export-lerobot-video");
+    let rec = record(&d, "probe.mcap", &["probe"]);
+    let (w, h) = first_image_size(&rec);
+    let out = d.join("ds");
+    let args = [
+        "export",
+        "lerobot",
+        out.to_str().unwrap(),
+        rec.to_str().unwrap(),
+        "--fps",
+        "5",
+        "--json",
+    ];
+    let have_ffmpeg = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if have_ffmpeg {
+        let o = arm_cli(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap())
+                .unwrap();
+        let v = &info["features"]["observation.images.wrist"];
+        assert_eq!(v["dtype"], "video");
+        assert_eq!(v["shape"], serde_json::json!([h, w, 3]));
+        assert_eq!(
+            info["video_path"],
+            "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+        );
+        let mp4 = out.join("videos/observation.images.wrist/chunk-000/file-000.mp4");
+        let head = std::fs::read(&mp4).expect("the video");
+        assert_eq!(&head[4..8], b"ftyp", "an MP4 file");
+        let eps = read_parquet(&out.join("meta/episodes/chunk-000/file-000.parquet"));
+        let to = eps
+            .column_by_name("videos/observation.images.wrist/to_timestamp")
+            .expect("video columns")
+            .as_any()
+            .downcast_ref::<arrow_array::Float64Array>()
+            .expect("float64")
+            .value(0);
+        let n = info["total_frames"].as_f64().unwrap();
+        assert!((to - n / 5.0).abs() < 1e-9, "{to} s for {n} frames");
+    }
+    // Without ffmpeg on PATH the dataset has no camera feature, and the export says so.
+    let empty = d.join("no-ffmpeg");
+    std::fs::create_dir_all(&empty).unwrap();
+    let out2 = d.join("ds2");
+    let mut args2 = args;
+    args2[2] = out2.to_str().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_arm-cli"))
+        .args(args2)
+        .env("PATH", &empty)
+        .output()
+        .expect("arm-cli runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("video skipped") && err.contains("ffmpeg"),
+        "{err}"
+    );
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("meta/info.json")).unwrap())
+            .unwrap();
+    assert!(info["features"].get("observation.images.wrist").is_none());
+    assert!(info["video_path"].is_null());
+    assert!(!out2.join("videos").exists());
+}

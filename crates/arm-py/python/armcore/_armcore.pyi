@@ -16,6 +16,7 @@ __all__ = [
     "BusTimeout",
     "CalibrationError",
     "CirclePlan",
+    "ExportError",
     "IkSolution",
     "JointLimitError",
     "ModelFileError",
@@ -40,6 +41,7 @@ __all__ = [
     "condition_number",
     "coriolis_matrix",
     "detect",
+    "export_lerobot",
     "find_line",
     "find_rings",
     "forward_dynamics",
@@ -428,6 +430,19 @@ def calibrate(
 
 # ---- the tasks and model files
 class ModelFileError(ArmError): ...
+
+# ---- recordings as datasets
+class ExportError(ArmError): ...
+
+def export_lerobot(
+    out_dir: Union[str, os.PathLike[str]],
+    recordings: Union[str, os.PathLike[str], list[Union[str, os.PathLike[str]]], tuple[Union[str, os.PathLike[str]], ...]],
+    fps: Optional[int] = None,
+    *,
+    force: bool = False,
+    video: bool = True,
+    robot_type: str = "dtu_arm_ax12",
+) -> dict[str, object]: ...
 
 def run_task(
     name: str,
