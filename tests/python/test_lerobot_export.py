@@ -39,7 +39,7 @@ def recordings(tmp_path_factory):
     runs = [
         ("circle.mcap", ["circle"]),
         ("move1.mcap", ["move", "150", "0", "120", "--pitch", "0"]),
-        ("move2.mcap", ["move", "110", "-50", "100", "--pitch", "0.2"]),
+        ("move2.mcap", ["move", "120", "60", "90", "--pitch", "0.3"]),
     ]
     paths = []
     for name, args in runs:
