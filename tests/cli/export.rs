@@ -301,6 +301,23 @@ fn export_lerobot_refuses_bad_input_and_leaves_no_dataset() {
     let r = arm_cli(&["export", "lerobot", o, text.to_str().unwrap(), "--fps", "0"]);
     assert!(!r.status.success());
     assert!(String::from_utf8_lossy(&r.stderr).contains("--fps"));
+    // A recording with camera images and one without do not make one dataset with video.
+    let probe = record(&d, "p.mcap", &["probe"]);
+    let plain = record(&d, "c.mcap", &["move", "150", "0", "120", "--pitch", "0"]);
+    let r = arm_cli(&[
+        "export",
+        "lerobot",
+        o,
+        probe.to_str().unwrap(),
+        plain.to_str().unwrap(),
+    ]);
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("do not go together") && err.contains("--no-video"),
+        "{err}"
+    );
+    assert!(!out.exists() && !d.join("ds.partial").exists());
     // A folder with something in it is not replaced without --force.
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("keep.txt"), "mine").unwrap();
