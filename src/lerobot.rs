@@ -917,6 +917,69 @@ mod tests {
     }
 
     #[test]
+    fn a_taught_recording_s_episodes_take_the_state_as_action() {
+        use crate::record::JointSample;
+        use crate::record::read::Episode;
+        // 10 ms states of a joint moving at 1 rad/s, two episodes, no commands.
+        let rec = Recorded {
+            task: "teach".into(),
+            states: (0..=300_u64)
+                .map(|i| {
+                    let t = i as f64 * 0.01;
+                    (
+                        i * 10_000_000,
+                        JointSample::still(Joints::new(t, -t, 0.5, 0.0)),
+                    )
+                })
+                .collect(),
+            episodes: vec![
+                Episode {
+                    index: 0,
+                    task: "pick".into(),
+                    start_ns: 0,
+                    end_ns: 1_000_000_000,
+                },
+                Episode {
+                    index: 1,
+                    task: String::new(),
+                    start_ns: 1_500_000_000,
+                    end_ns: 3_000_000_000,
+                },
+            ],
+            ..Recorded::default()
+        };
+        let eps = resample(&rec, 25, "r.mcap").unwrap();
+        assert_eq!(eps.len(), 2);
+        // 1 s and 1.5 s at 25 fps, both ends included.
+        assert_eq!((eps[0].state.len(), eps[1].state.len()), (26, 38));
+        assert_eq!(
+            (eps[0].task.as_str(), eps[1].task.as_str()),
+            ("pick", "demonstration")
+        );
+        for e in &eps {
+            assert!(!e.commanded);
+            assert_eq!(e.action, e.state);
+        }
+        // Frame 3 of the second episode is at 1.62 s (mid-way would interpolate).
+        assert!((eps[1].state[3][0] - 1.62).abs() < 1e-6);
+        assert!((eps[1].state[3][1] + 1.62).abs() < 1e-6);
+        let none = Recorded {
+            episodes: vec![Episode {
+                index: 0,
+                task: "x".into(),
+                start_ns: 5_000_000_000,
+                end_ns: 6_000_000_000,
+            }],
+            ..rec
+        };
+        let err = resample(&none, 25, "r.mcap").unwrap_err().to_string();
+        assert!(
+            err.contains("r.mcap") && err.contains("no joint states"),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn stats_are_numpy_s() {
         let rows: Vec<Vec<f64>> = [1.0, 2.0, 3.0, 4.0].iter().map(|x| vec![*x]).collect();
         let s = stats_of(&rows);
