@@ -4,7 +4,8 @@
 //!
 //! ```text
 //! OUT/meta/info.json                             codebase_version v3.0, fps, features, paths
-//! OUT/meta/stats.json                            min, max, mean, std, count, q01..q99 per feature
+//! OUT/meta/stats.json                            min, max, mean, std, count (q01..q99: joints and
+//!                                                indices; the camera: per channel, 0..1, shape (3, 1, 1))
 //! OUT/meta/tasks.parquet                         task (the pandas index), task_index
 //! OUT/meta/episodes/chunk-000/file-000.parquet   one row per episode: length, tasks, indices
 //! OUT/data/chunk-000/file-000.parquet            one row per frame
@@ -326,6 +327,48 @@ struct Camera<'a> {
     shown: Option<usize>,
     rgb: Vec<u8>,
     size: (u32, u32),
+    /// Per channel of the shown image: min, max, mean, mean of squares (0..1).
+    channels: [[f64; 4]; 3],
+}
+
+/// The camera frames' pixel statistics, per channel on LeRobot's 0..1 scale.
+#[derive(Debug, Clone, Default)]
+struct PixelStats {
+    min: [f64; 3],
+    max: [f64; 3],
+    mean_sum: [f64; 3],
+    sq_sum: [f64; 3],
+    frames: usize,
+}
+
+impl PixelStats {
+    fn add(&mut self, c: &[[f64; 4]; 3]) {
+        for (k, c) in c.iter().enumerate() {
+            if self.frames == 0 {
+                self.min[k] = c[0];
+                self.max[k] = c[1];
+            }
+            self.min[k] = self.min[k].min(c[0]);
+            self.max[k] = self.max[k].max(c[1]);
+            self.mean_sum[k] += c[2];
+            self.sq_sum[k] += c[3];
+        }
+        self.frames += 1;
+    }
+
+    /// As stats.json holds an image's: shape (3, 1, 1) per statistic.
+    fn json(&self) -> Value {
+        let n = self.frames.max(1) as f64;
+        let per = |f: &dyn Fn(usize) -> f64| -> Value { json!([[[f(0)]], [[f(1)]], [[f(2)]]]) };
+        let mean = |k: usize| self.mean_sum[k] / n;
+        json!({
+            "min": per(&|k| self.min[k]),
+            "max": per(&|k| self.max[k]),
+            "mean": per(&mean),
+            "std": per(&|k| (self.sq_sum[k] / n - mean(k) * mean(k)).max(0.0).sqrt()),
+            "count": [self.frames],
+        })
+    }
 }
 
 impl<'a> Camera<'a> {
@@ -336,6 +379,7 @@ impl<'a> Camera<'a> {
             shown: None,
             rgb: Vec::new(),
             size: (0, 0),
+            channels: [[0.0; 4]; 3],
         }
     }
 
@@ -359,6 +403,22 @@ impl<'a> Camera<'a> {
             self.size = img.dimensions();
             self.rgb = img.into_raw();
             self.shown = Some(i);
+            let mut c = [[f64::INFINITY, f64::NEG_INFINITY, 0.0, 0.0]; 3];
+            for px in self.rgb.chunks_exact(3) {
+                for (k, c) in c.iter_mut().enumerate() {
+                    let v = f64::from(px[k]) / 255.0;
+                    c[0] = c[0].min(v);
+                    c[1] = c[1].max(v);
+                    c[2] += v;
+                    c[3] += v * v;
+                }
+            }
+            let n = (self.rgb.len() / 3).max(1) as f64;
+            for c in &mut c {
+                c[2] /= n;
+                c[3] /= n;
+            }
+            self.channels = c;
         }
         Ok((&self.rgb, self.size))
     }
@@ -376,7 +436,11 @@ pub fn have_ffmpeg() -> bool {
 }
 
 /// Encode every episode's camera frames into one MP4 at `path`; the frame size.
-fn encode_video(path: &Path, fps: u32, episodes: &[(Camera<'_>, &Frames)]) -> Result<(u32, u32)> {
+fn encode_video(
+    path: &Path,
+    fps: u32,
+    episodes: &[(Camera<'_>, &Frames)],
+) -> Result<((u32, u32), PixelStats)> {
     let mut cams: Vec<(Camera<'_>, &Frames)> = episodes
         .iter()
         .map(|(c, f)| (Camera::new(c.rec, &c.name), *f))
@@ -418,6 +482,7 @@ fn encode_video(path: &Path, fps: u32, episodes: &[(Camera<'_>, &Frames)]) -> Re
         .stderr(Stdio::piped())
         .spawn()
         .context("cannot start ffmpeg")?;
+    let mut pixels = PixelStats::default();
     let written = (|| -> Result<()> {
         let mut stdin = child.stdin.take().context("ffmpeg has no input")?;
         for (cam, frames) in &mut cams {
@@ -436,6 +501,7 @@ fn encode_video(path: &Path, fps: u32, episodes: &[(Camera<'_>, &Frames)]) -> Re
                 stdin
                     .write_all(rgb)
                     .context("ffmpeg stopped reading its input")?;
+                pixels.add(&cam.channels);
             }
         }
         Ok(())
@@ -449,7 +515,7 @@ fn encode_video(path: &Path, fps: u32, episodes: &[(Camera<'_>, &Frames)]) -> Re
             String::from_utf8_lossy(&out.stderr).trim()
         );
     }
-    Ok(size)
+    Ok((size, pixels))
 }
 
 fn dir_bytes(dir: &Path) -> u64 {
@@ -611,7 +677,7 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
     let written = (|| -> Result<Option<(u32, u32)>> {
         write_data(&partial.join("data/chunk-000/file-000.parquet"), &table)?;
         write_tasks(&partial.join("meta/tasks.parquet"), &tasks)?;
-        let size = if video {
+        let camera = if video {
             let cams: Vec<(Camera<'_>, &Frames)> = episodes
                 .iter()
                 .map(|(i, f)| (Camera::new(&recs[*i].1, &recs[*i].0), f))
@@ -624,6 +690,7 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
         } else {
             None
         };
+        let size = camera.as_ref().map(|c| c.0);
         write_episodes(
             &partial.join("meta/episodes/chunk-000/file-000.parquet"),
             &ranges,
@@ -631,7 +698,11 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
             fps,
             size.is_some(),
         )?;
-        write_json(&partial.join("meta/stats.json"), &stats(&table))?;
+        let mut stats = stats(&table);
+        if let Some((_, px)) = &camera {
+            stats[IMAGE_KEY] = px.json();
+        }
+        write_json(&partial.join("meta/stats.json"), &stats)?;
         let info = info(opts, fps, episodes.len(), frames, tasks.len(), size);
         write_json(&partial.join("meta/info.json"), &info)?;
         Ok(size)

@@ -327,6 +327,22 @@ fn export_lerobot_refuses_bad_input_and_leaves_no_dataset() {
     assert!(out.join("keep.txt").exists());
 }
 
+/// `(stamp_ns, encoded image)` of every camera image, in stamp order.
+fn camera_images(path: &Path) -> Vec<(u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).expect("recording readable");
+    let mut v: Vec<(u64, Vec<u8>)> = mcap::MessageStream::new(&bytes)
+        .expect("MCAP")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == "/camera/image/compressed")
+        .map(|m| {
+            let im: arm::record::msgs::CompressedImage = cdr::deserialize(&m.data).expect("image");
+            (m.log_time, im.data)
+        })
+        .collect();
+    v.sort_by_key(|i| i.0);
+    v
+}
+
 /// `(width, height)` of the first camera image of a recording, decoded here.
 fn first_image_size(path: &Path) -> (u32, u32) {
     let bytes = std::fs::read(path).expect("recording readable");
@@ -385,6 +401,43 @@ fn export_lerobot_writes_the_camera_as_video_or_says_it_is_skipped() {
             .value(0);
         let n = info["total_frames"].as_f64().unwrap();
         assert!((to - n / 5.0).abs() < 1e-9, "{to} s for {n} frames");
+        // The image statistics: each channel's mean over the frames (0..1), each frame
+        // showing the latest image at or before its time, computed here on its own.
+        let stats: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("meta/stats.json")).unwrap())
+                .unwrap();
+        let s = &stats["observation.images.wrist"];
+        assert_eq!(s["count"], serde_json::json!([n as u64]));
+        let images = camera_images(&rec);
+        let t0 = joints_on(&rec, "/joint_states")[0].0;
+        let mut sum = [0.0_f64; 3];
+        let mut means: std::collections::HashMap<usize, [f64; 3]> = Default::default();
+        for k in 0..n as u64 {
+            let t = t0 + k * 200_000_000;
+            let i = images.iter().rposition(|(s, _)| *s <= t).unwrap_or(0);
+            let m = means.entry(i).or_insert_with(|| {
+                let img = image::load_from_memory(&images[i].1).unwrap().to_rgb8();
+                let mut c = [0.0; 3];
+                for p in img.pixels() {
+                    for j in 0..3 {
+                        c[j] += f64::from(p[j]) / 255.0;
+                    }
+                }
+                c.map(|x| x / f64::from(img.width() * img.height()))
+            });
+            for j in 0..3 {
+                sum[j] += m[j];
+            }
+        }
+        for j in 0..3 {
+            let got = s["mean"][j][0][0].as_f64().unwrap();
+            assert!((got - sum[j] / n).abs() < 1e-9, "channel {j}: {got}");
+            let (lo, hi) = (
+                s["min"][j][0][0].as_f64().unwrap(),
+                s["max"][j][0][0].as_f64().unwrap(),
+            );
+            assert!(0.0 <= lo && lo < got && got < hi && hi <= 1.0);
+        }
     }
     // Without ffmpeg on PATH the dataset has no camera feature, and the export says so.
     let empty = d.join("no-ffmpeg");
