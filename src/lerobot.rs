@@ -7,7 +7,7 @@
 //! OUT/meta/stats.json                            min, max, mean, std, count (q01..q99: joints and
 //!                                                indices; the camera: per channel, 0..1, shape (3, 1, 1))
 //! OUT/meta/tasks.parquet                         task (the pandas index), task_index
-//! OUT/meta/episodes/chunk-000/file-000.parquet   one row per episode: length, tasks, indices
+//! OUT/meta/episodes/chunk-000/file-000.parquet   one row per episode: length, tasks, indices, stats
 //! OUT/data/chunk-000/file-000.parquet            one row per frame
 //! OUT/videos/observation.images.wrist/chunk-000/file-000.mp4   the camera, when recorded
 //! ```
@@ -691,14 +691,16 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
             None
         };
         let size = camera.as_ref().map(|c| c.0);
+        let per_episode: Vec<Value> = ranges.iter().map(|r| stats(&table, r.0..r.1)).collect();
         write_episodes(
             &partial.join("meta/episodes/chunk-000/file-000.parquet"),
             &ranges,
+            &per_episode,
             &tasks,
             fps,
             size.is_some(),
         )?;
-        let mut stats = stats(&table);
+        let mut stats = stats(&table, 0..frames);
         if let Some((_, px)) = &camera {
             stats[IMAGE_KEY] = px.json();
         }
@@ -808,6 +810,7 @@ fn write_tasks(path: &Path, tasks: &[String]) -> Result<()> {
 fn write_episodes(
     path: &Path,
     ranges: &[Span],
+    per_episode: &[Value],
     tasks: &[String],
     fps: u32,
     video: bool,
@@ -870,37 +873,93 @@ fn write_episodes(
             ranges.iter().map(|r| secs(r.1)),
         )));
     }
+    let (f, c) = episode_stats_columns(per_episode)?;
+    fields.extend(f);
+    cols.extend(c);
     write_parquet(
         path,
         &RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)?,
     )
 }
 
-fn stats(t: &Table) -> Value {
+/// The statistics of the rows `r` of every numeric feature.
+fn stats(t: &Table, r: std::ops::Range<usize>) -> Value {
     let joints = |rows: &[[f32; 4]]| -> Vec<Vec<f64>> {
         rows.iter()
             .map(|r| r.iter().map(|x| f64::from(*x)).collect())
             .collect()
     };
     let ints = |v: &[i64]| -> Vec<Vec<f64>> { v.iter().map(|x| vec![*x as f64]).collect() };
-    let index: Vec<i64> = (0..t.state.len() as i64).collect();
+    let index: Vec<i64> = (r.start as i64..r.end as i64).collect();
     let mut o = BTreeMap::new();
-    o.insert("observation.state", stats_of(&joints(&t.state)));
-    o.insert("action", stats_of(&joints(&t.action)));
+    o.insert("observation.state", stats_of(&joints(&t.state[r.clone()])));
+    o.insert("action", stats_of(&joints(&t.action[r.clone()])));
     o.insert(
         "timestamp",
         stats_of(
-            &t.timestamp
+            &t.timestamp[r.clone()]
                 .iter()
                 .map(|x| vec![f64::from(*x)])
                 .collect::<Vec<_>>(),
         ),
     );
-    o.insert("frame_index", stats_of(&ints(&t.frame_index)));
-    o.insert("episode_index", stats_of(&ints(&t.episode_index)));
+    o.insert("frame_index", stats_of(&ints(&t.frame_index[r.clone()])));
+    o.insert(
+        "episode_index",
+        stats_of(&ints(&t.episode_index[r.clone()])),
+    );
     o.insert("index", stats_of(&ints(&index)));
-    o.insert("task_index", stats_of(&ints(&t.task_index)));
+    o.insert("task_index", stats_of(&ints(&t.task_index[r])));
     json!(o)
+}
+
+/// Per-episode statistics as LeRobot's episodes table holds them: one column
+/// `stats/FEATURE/STAT` per feature and statistic, a list per episode.
+fn episode_stats_columns(per_episode: &[Value]) -> Result<(Vec<Field>, Vec<ArrayRef>)> {
+    use arrow_array::builder::{Float64Builder, Int64Builder};
+    let mut fields = Vec::new();
+    let mut cols: Vec<ArrayRef> = Vec::new();
+    let Some(Value::Object(first)) = per_episode.first() else {
+        return Ok((fields, cols));
+    };
+    for (feature, stats) in first {
+        let Value::Object(stats) = stats else {
+            continue;
+        };
+        for stat in stats.keys() {
+            let name = format!("stats/{feature}/{stat}");
+            let values = |e: &Value| -> Vec<Value> {
+                e[feature.as_str()][stat.as_str()]
+                    .as_array()
+                    .cloned()
+                    .unwrap_or_default()
+            };
+            if stat == "count" {
+                let mut b = ListBuilder::new(Int64Builder::new());
+                for e in per_episode {
+                    for v in values(e) {
+                        b.values().append_option(v.as_i64());
+                    }
+                    b.append(true);
+                }
+                let a = b.finish();
+                fields.push(Field::new(name, a.data_type().clone(), true));
+                cols.push(Arc::new(a));
+            } else {
+                let mut b = ListBuilder::new(Float64Builder::new());
+                for e in per_episode {
+                    for v in values(e) {
+                        b.values().append_option(v.as_f64());
+                    }
+                    b.append(true);
+                }
+                let a = b.finish();
+                fields.push(Field::new(name, a.data_type().clone(), true));
+                cols.push(Arc::new(a));
+            }
+        }
+    }
+    Ok((fields, cols))
 }
 
 fn info(

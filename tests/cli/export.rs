@@ -234,6 +234,26 @@ fn export_lerobot_writes_three_episodes_that_match_the_recordings() {
     assert_eq!(to, vec![lengths[0], lengths[0] + lengths[1], total]);
     assert_eq!(i64s(&eps, "data/chunk_index"), vec![0, 0, 0]);
     assert_eq!(i64s(&eps, "data/file_index"), vec![0, 0, 0]);
+    // Each episode's own statistics, as LeRobot's episodes table holds them.
+    let mins = eps
+        .column_by_name("stats/observation.state/min")
+        .expect("per-episode stats")
+        .as_any()
+        .downcast_ref::<arrow_array::ListArray>()
+        .expect("a list per episode")
+        .clone();
+    for e in 0..3 {
+        let got = mins.value(e);
+        let got = got
+            .as_any()
+            .downcast_ref::<arrow_array::Float64Array>()
+            .unwrap();
+        let rows = &state[from[e] as usize..to[e] as usize];
+        for j in 0..4 {
+            let want = rows.iter().map(|q| q[j]).fold(f32::INFINITY, f32::min);
+            assert_eq!(got.value(j), f64::from(want), "episode {e} joint {j}");
+        }
+    }
     let tasks = read_parquet(&out.join("meta/tasks.parquet"));
     assert_eq!(tasks.num_rows(), 2);
 
