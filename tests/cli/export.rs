@@ -122,13 +122,14 @@ fn export_lerobot_writes_three_episodes_that_match_the_recordings() {
         ),
     ];
     let out = d.join("ds");
-    let fps = 25_u64;
+    // 30 fps: frames fall between the 100 Hz samples, so interpolation shows.
+    let fps = 30_u64;
     let mut args = vec![
         "export",
         "lerobot",
         out.to_str().unwrap(),
         "--fps",
-        "25",
+        "30",
         "--json",
     ];
     args.extend(recs.iter().map(|r| r.to_str().unwrap()));
@@ -137,7 +138,7 @@ fn export_lerobot_writes_three_episodes_that_match_the_recordings() {
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
     assert!(!d.join("ds.partial").exists());
 
-    // Frames per episode: every 40 ms from the first to the last measured state.
+    // Frames per episode: every 1/30 s from the first to the last measured state.
     let states: Vec<_> = recs.iter().map(|r| joints_on(r, "/joint_states")).collect();
     let commands: Vec<_> = recs
         .iter()
@@ -156,7 +157,7 @@ fn export_lerobot_writes_three_episodes_that_match_the_recordings() {
         serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap())
             .unwrap();
     assert_eq!(info["codebase_version"], "v3.0");
-    assert_eq!(info["fps"], 25);
+    assert_eq!(info["fps"], 30);
     assert_eq!(info["total_episodes"], 3);
     assert_eq!(info["total_frames"], total);
     assert_eq!(info["total_tasks"], 2, "circle and move");
@@ -201,7 +202,7 @@ fn export_lerobot_writes_three_episodes_that_match_the_recordings() {
         let t0 = states[e][0].0;
         for k in 0..*n as usize {
             assert_eq!((ep[row], fi[row]), (e as i64, k as i64));
-            assert!((f64::from(ts[row]) - k as f64 / 25.0).abs() < 1e-5);
+            assert!((f64::from(ts[row]) - k as f64 / 30.0).abs() < 1e-5);
             // Spot checks: first, last, and every 7th frame.
             if k == 0 || k + 1 == *n as usize || k % 7 == 0 {
                 let t = t0 + k as u64 * 1_000_000_000 / fps;

@@ -13,7 +13,8 @@ from mcap_ros2.decoder import DecoderFactory
 
 from armcli_helper import run
 
-FPS = 20
+# Frames fall between the recordings' 100 Hz samples, so the interpolation is checked.
+FPS = 30
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
 
 
@@ -94,7 +95,7 @@ def check_dataset(out, paths):
         total += n
         assert (fi[rows] == np.arange(n)).all()
         assert np.allclose(ts[rows], np.arange(n) / FPS, atol=1e-5)
-        t = stamps[0] + np.arange(n) * (1_000_000_000 // FPS)
+        t = stamps[0] + np.arange(n) * 1_000_000_000 // FPS
         chosen = np.unique(np.r_[0, n // 3, n // 2, n - 1, np.arange(0, n, 11)])
         np.testing.assert_allclose(state[rows][chosen], interp(stamps, q, t[chosen]), atol=1e-6)
         np.testing.assert_allclose(action[rows][chosen], interp(cstamps, cq, t[chosen]), atol=1e-6)
