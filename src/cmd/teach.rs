@@ -13,7 +13,8 @@ use crate::tasks::teach::{self, Hand, TeachTask};
 /// Arguments of `arm-cli teach`.
 #[derive(Args, Debug)]
 pub struct TeachArgs {
-    /// The recording to write (MCAP; replay it with `arm-cli replay`).
+    /// The recording to write (MCAP; replay it with `arm-cli replay`, export it with
+    /// `arm-cli export lerobot`).
     #[arg(long, value_name = "FILE.mcap")]
     pub out: PathBuf,
     /// Read the task from a TOML file (rate_hz, seconds, episodes, task_text, hand,

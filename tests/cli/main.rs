@@ -2,6 +2,8 @@
 
 mod app;
 mod docs;
+#[cfg(feature = "lerobot")]
+mod export;
 mod follow;
 mod hostile;
 mod kinematics;
