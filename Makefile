@@ -109,7 +109,9 @@ test: lint test-rust bench-build test-python test-wheel fuzz-short soak
 
 # LeRobot's own loader (which needs torch, a few GB) on exports of simulated runs: its own
 # venv, $(LEROBOT_VENV); not part of `make test`. scripts/lerobot_check.py checks the
-# counts, the fps and each episode's first state against the recording.
+# counts, the fps, and the state and action of chosen frames against the recordings: three
+# taught episodes, then a circle and a move (commanded), then the camera as MP4 and, with
+# ffmpeg hidden, as image frames.
 LEROBOT_VENV ?= .venv-lerobot
 LEROBOT_OUT ?= out/lerobot-check
 $(LEROBOT_VENV)/.installed:
@@ -121,10 +123,15 @@ $(LEROBOT_VENV)/.installed:
 lerobot-check: deps-system $(LEROBOT_VENV)/.installed
 	cargo build --release -p arm --bin arm-cli
 	rm -rf $(LEROBOT_OUT) && mkdir -p $(LEROBOT_OUT)
+	target/release/arm-cli teach --out $(LEROBOT_OUT)/taught.mcap --fast --episodes 3 --seconds 4 --task-text wave > /dev/null
 	target/release/arm-cli circle --fast --record $(LEROBOT_OUT)/circle.mcap > /dev/null
 	target/release/arm-cli move 150 0 120 --pitch 0 --fast --record $(LEROBOT_OUT)/move.mcap > /dev/null
 	target/release/arm-cli probe --fast --record $(LEROBOT_OUT)/probe.mcap > /dev/null
+	target/release/arm-cli export lerobot $(LEROBOT_OUT)/ds-taught $(LEROBOT_OUT)/taught.mcap
+	$(LEROBOT_VENV)/bin/python scripts/lerobot_check.py $(LEROBOT_OUT)/ds-taught $(LEROBOT_OUT)/taught.mcap
 	target/release/arm-cli export lerobot $(LEROBOT_OUT)/ds $(LEROBOT_OUT)/circle.mcap $(LEROBOT_OUT)/move.mcap
 	$(LEROBOT_VENV)/bin/python scripts/lerobot_check.py $(LEROBOT_OUT)/ds $(LEROBOT_OUT)/circle.mcap $(LEROBOT_OUT)/move.mcap
 	target/release/arm-cli export lerobot $(LEROBOT_OUT)/ds-video $(LEROBOT_OUT)/probe.mcap --fps 10
 	$(LEROBOT_VENV)/bin/python scripts/lerobot_check.py $(LEROBOT_OUT)/ds-video $(LEROBOT_OUT)/probe.mcap
+	env PATH=/nonexistent target/release/arm-cli export lerobot $(LEROBOT_OUT)/ds-frames $(LEROBOT_OUT)/probe.mcap --fps 10
+	$(LEROBOT_VENV)/bin/python scripts/lerobot_check.py $(LEROBOT_OUT)/ds-frames $(LEROBOT_OUT)/probe.mcap

@@ -19,7 +19,8 @@
 //! without commands (a taught demonstration), the measured state itself: where the hand
 //! put the arm. The camera frame at `t_k` is the latest image at or before `t_k` (the first
 //! image before it), encoded as H.264 MP4 by `ffmpeg` when it is on `PATH`; without it the
-//! video is left out and the summary says so.
+//! frames go into the data file as images (LeRobot's `image` dtype, each frame's encoded
+//! image as recorded) and the summary says so.
 //!
 //! The dataset is written to `OUT.partial` and renamed to `OUT` when it is complete, so a
 //! failed or killed export never leaves a dataset that looks whole.
@@ -35,8 +36,8 @@ use anyhow::{Context, Result, bail};
 use arm_core::Joints;
 use arrow_array::builder::{ListBuilder, StringBuilder};
 use arrow_array::{
-    Array, ArrayRef, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch,
-    StringArray,
+    Array, ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array,
+    RecordBatch, StringArray, StructArray,
 };
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
@@ -624,10 +625,14 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
             hasnt.unwrap_or_default()
         );
     }
+    // Without an encoder the camera goes into the data as image frames (LeRobot's `image`
+    // dtype: each frame's encoded image, as recorded).
+    let mut frames_as_images = false;
     if video && !have_ffmpeg() {
         video = false;
+        frames_as_images = true;
         notes.push(format!(
-            "video skipped: the recordings have camera images, but ffmpeg is not on PATH (Debian: apt-get install ffmpeg); {IMAGE_KEY} is left out"
+            "ffmpeg is not on PATH (Debian: apt-get install ffmpeg): {IMAGE_KEY} is stored as image frames in the data file instead of an MP4"
         ));
     } else if !opts.video && with_images.iter().any(|b| *b) {
         notes.push(format!(
@@ -674,8 +679,17 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
         fs::remove_dir_all(&partial)
             .with_context(|| format!("cannot remove {}", partial.display()))?;
     }
+    let images = if frames_as_images {
+        Some(image_frames(&episodes, &recs)?)
+    } else {
+        None
+    };
     let written = (|| -> Result<Option<(u32, u32)>> {
-        write_data(&partial.join("data/chunk-000/file-000.parquet"), &table)?;
+        write_data(
+            &partial.join("data/chunk-000/file-000.parquet"),
+            &table,
+            images.as_ref().map(|i| i.0.as_slice()),
+        )?;
         write_tasks(&partial.join("meta/tasks.parquet"), &tasks)?;
         let camera = if video {
             let cams: Vec<(Camera<'_>, &Frames)> = episodes
@@ -704,8 +718,18 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
         if let Some((_, px)) = &camera {
             stats[IMAGE_KEY] = px.json();
         }
+        if let Some((_, _, px)) = &images {
+            stats[IMAGE_KEY] = px.json();
+        }
         write_json(&partial.join("meta/stats.json"), &stats)?;
-        let info = info(opts, fps, episodes.len(), frames, tasks.len(), size);
+        let mut info = info(opts, fps, episodes.len(), frames, tasks.len(), size);
+        if let Some((_, (w, h), _)) = &images {
+            info["features"][IMAGE_KEY] = json!({
+                "dtype": "image",
+                "shape": [h, w, 3],
+                "names": ["height", "width", "channels"],
+            });
+        }
         write_json(&partial.join("meta/info.json"), &info)?;
         Ok(size)
     })();
@@ -756,27 +780,82 @@ fn write_json(path: &Path, v: &Value) -> Result<()> {
     fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn write_data(path: &Path, t: &Table) -> Result<()> {
+/// Every frame's camera image (the latest recorded at or before it, its bytes as
+/// recorded), their size, and their pixel statistics.
+fn image_frames<'a>(
+    episodes: &[(usize, Frames)],
+    recs: &'a [(String, Recorded)],
+) -> Result<(Vec<&'a [u8]>, (u32, u32), PixelStats)> {
+    let mut out = Vec::new();
+    let mut pixels = PixelStats::default();
+    let mut size = None;
+    for (i, f) in episodes {
+        let (name, rec) = &recs[*i];
+        let mut cam = Camera::new(rec, name);
+        for t in &f.stamps_ns {
+            let (_, s) = cam.at(*t)?;
+            if *size.get_or_insert(s) != s {
+                bail!(
+                    "{name}: a camera image is {}x{}, the first one {}x{}; image frames need one size (pass --no-video)",
+                    s.0,
+                    s.1,
+                    size.map_or(0, |z| z.0),
+                    size.map_or(0, |z| z.1)
+                );
+            }
+            pixels.add(&cam.channels);
+            let k = cam.shown.unwrap_or(0);
+            out.push(rec.images[k].data.as_slice());
+        }
+    }
+    Ok((out, size.unwrap_or((0, 0)), pixels))
+}
+
+/// The image column as Hugging Face's `Image` feature stores it: `{bytes, path}`.
+fn image_column(images: &[&[u8]]) -> (Field, ArrayRef) {
+    let fields = vec![
+        Field::new("bytes", DataType::Binary, true),
+        Field::new("path", DataType::Utf8, true),
+    ];
+    let bytes: ArrayRef = Arc::new(BinaryArray::from_iter_values(images.iter().copied()));
+    let paths: ArrayRef = Arc::new(StringArray::from(vec![None::<&str>; images.len()]));
+    let array = StructArray::new(fields.clone().into(), vec![bytes, paths], None);
+    (
+        Field::new(IMAGE_KEY, DataType::Struct(fields.into()), true),
+        Arc::new(array),
+    )
+}
+
+fn write_data(path: &Path, t: &Table, images: Option<&[&[u8]]>) -> Result<()> {
     let n = t.state.len() as i64;
-    let schema = Schema::new(vec![
+    let mut fields = vec![
         Field::new("observation.state", joints_type(), true),
         Field::new("action", joints_type(), true),
+    ];
+    let mut cols: Vec<ArrayRef> = vec![joints_array(&t.state)?, joints_array(&t.action)?];
+    if let Some(images) = images {
+        let (f, c) = image_column(images);
+        fields.push(f);
+        cols.push(c);
+    }
+    fields.extend([
         Field::new("timestamp", DataType::Float32, true),
         Field::new("frame_index", DataType::Int64, true),
         Field::new("episode_index", DataType::Int64, true),
         Field::new("index", DataType::Int64, true),
         Field::new("task_index", DataType::Int64, true),
     ]);
-    let cols: Vec<ArrayRef> = vec![
-        joints_array(&t.state)?,
-        joints_array(&t.action)?,
-        Arc::new(Float32Array::from(t.timestamp.clone())),
+    cols.extend([
+        Arc::new(Float32Array::from(t.timestamp.clone())) as ArrayRef,
         Arc::new(Int64Array::from(t.frame_index.clone())),
         Arc::new(Int64Array::from(t.episode_index.clone())),
         Arc::new(Int64Array::from_iter_values(0..n)),
         Arc::new(Int64Array::from(t.task_index.clone())),
-    ];
-    write_parquet(path, &RecordBatch::try_new(Arc::new(schema), cols)?)
+    ]);
+    write_parquet(
+        path,
+        &RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)?,
+    )
 }
 
 /// `meta/tasks.parquet` as pandas writes LeRobot's: the task text is the frame's index

@@ -25,7 +25,7 @@ pub enum ExportCommand {
     /// measured joint angles linearly interpolated at each frame's time, action the
     /// commanded angles (/joint_commands) interpolated the same way, or the measured state
     /// when the recording has no commands (a taught demonstration: where the hand put the
-    /// arm). Camera images become observation.images.wrist (MP4) when ffmpeg is on PATH.
+    /// arm). Camera images become observation.images.wrist (MP4) when ffmpeg is on PATH, image frames in the data file otherwise.
     Lerobot(LerobotArgs),
 }
 

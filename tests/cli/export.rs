@@ -378,7 +378,7 @@ fn first_image_size(path: &Path) -> (u32, u32) {
 }
 
 #[test]
-fn export_lerobot_writes_the_camera_as_video_or_says_it_is_skipped() {
+fn export_lerobot_writes_the_camera_as_video_or_as_image_frames() {
     let d = tmp("export-lerobot-video");
     let rec = record(&d, "probe.mcap", &["probe"]);
     let (w, h) = first_image_size(&rec);
@@ -460,7 +460,8 @@ fn export_lerobot_writes_the_camera_as_video_or_says_it_is_skipped() {
             assert!(0.0 <= lo && lo < got && got < hi && hi <= 1.0);
         }
     }
-    // Without ffmpeg on PATH the dataset has no camera feature, and the export says so.
+    // Without ffmpeg on PATH the frames are image frames in the data file, each the
+    // recording's latest image at the frame's time, byte for byte; the export says so.
     let empty = d.join("no-ffmpeg");
     std::fs::create_dir_all(&empty).unwrap();
     let out2 = d.join("ds2");
@@ -474,13 +475,44 @@ fn export_lerobot_writes_the_camera_as_video_or_says_it_is_skipped() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains("video skipped") && err.contains("ffmpeg"),
+        err.contains("image frames") && err.contains("ffmpeg"),
         "{err}"
     );
     let info: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out2.join("meta/info.json")).unwrap())
             .unwrap();
-    assert!(info["features"].get("observation.images.wrist").is_none());
-    assert!(info["video_path"].is_null());
+    let f = &info["features"]["observation.images.wrist"];
+    assert_eq!(f["dtype"], "image", "{f}");
+    assert_eq!(f["shape"], serde_json::json!([h, w, 3]));
     assert!(!out2.join("videos").exists());
+    let data = read_parquet(&out2.join("data/chunk-000/file-000.parquet"));
+    let col = data
+        .column_by_name("observation.images.wrist")
+        .expect("the image column");
+    let col = col
+        .as_any()
+        .downcast_ref::<arrow_array::StructArray>()
+        .expect("{bytes, path}");
+    let bytes = col
+        .column_by_name("bytes")
+        .unwrap()
+        .as_any()
+        .downcast_ref::<arrow_array::BinaryArray>()
+        .unwrap();
+    let images = camera_images(&rec);
+    let stamps = joints_on(&rec, "/joint_states");
+    let ts: Vec<f32> = data
+        .column_by_name("timestamp")
+        .unwrap()
+        .as_any()
+        .downcast_ref::<arrow_array::Float32Array>()
+        .unwrap()
+        .values()
+        .to_vec();
+    assert_eq!(bytes.len(), ts.len());
+    for k in [0, ts.len() / 2, ts.len() - 1] {
+        let t = stamps[0].0 + (f64::from(ts[k]) * 1e9).round() as u64;
+        let i = images.partition_point(|im| im.0 <= t).saturating_sub(1);
+        assert_eq!(bytes.value(k), images[i].1.as_slice(), "frame {k}");
+    }
 }
