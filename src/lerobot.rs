@@ -688,7 +688,7 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
         write_data(
             &partial.join("data/chunk-000/file-000.parquet"),
             &table,
-            images.as_ref().map(|i| i.0.as_slice()),
+            images.as_ref().map(|i| i.bytes.as_slice()),
         )?;
         write_tasks(&partial.join("meta/tasks.parquet"), &tasks)?;
         let camera = if video {
@@ -718,12 +718,12 @@ pub fn export(out: &Path, recordings: &[PathBuf], opts: &ExportOptions) -> Resul
         if let Some((_, px)) = &camera {
             stats[IMAGE_KEY] = px.json();
         }
-        if let Some((_, _, px)) = &images {
-            stats[IMAGE_KEY] = px.json();
+        if let Some(i) = &images {
+            stats[IMAGE_KEY] = i.pixels.json();
         }
         write_json(&partial.join("meta/stats.json"), &stats)?;
         let mut info = info(opts, fps, episodes.len(), frames, tasks.len(), size);
-        if let Some((_, (w, h), _)) = &images {
+        if let Some(ImageFrames { size: (w, h), .. }) = &images {
             info["features"][IMAGE_KEY] = json!({
                 "dtype": "image",
                 "shape": [h, w, 3],
@@ -780,12 +780,19 @@ fn write_json(path: &Path, v: &Value) -> Result<()> {
     fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// The camera as image frames: each frame's image bytes, their size and pixel statistics.
+struct ImageFrames<'a> {
+    bytes: Vec<&'a [u8]>,
+    size: (u32, u32),
+    pixels: PixelStats,
+}
+
 /// Every frame's camera image (the latest recorded at or before it, its bytes as
 /// recorded), their size, and their pixel statistics.
 fn image_frames<'a>(
     episodes: &[(usize, Frames)],
     recs: &'a [(String, Recorded)],
-) -> Result<(Vec<&'a [u8]>, (u32, u32), PixelStats)> {
+) -> Result<ImageFrames<'a>> {
     let mut out = Vec::new();
     let mut pixels = PixelStats::default();
     let mut size = None;
@@ -808,7 +815,11 @@ fn image_frames<'a>(
             out.push(rec.images[k].data.as_slice());
         }
     }
-    Ok((out, size.unwrap_or((0, 0)), pixels))
+    Ok(ImageFrames {
+        bytes: out,
+        size: size.unwrap_or((0, 0)),
+        pixels,
+    })
 }
 
 /// The image column as Hugging Face's `Image` feature stores it: `{bytes, path}`.
