@@ -46,6 +46,7 @@ use parquet::file::properties::WriterProperties;
 use serde::Serialize;
 use serde_json::{Value, json};
 
+pub use crate::record::read::interpolate;
 use crate::record::read::{Recorded, read_recording};
 
 /// The dataset format written.
@@ -130,23 +131,6 @@ pub struct Frames {
     pub action: Vec<[f32; 4]>,
     /// Whether `action` is the commands.
     pub commanded: bool,
-}
-
-/// `samples` (sorted by stamp) linearly interpolated at `t` ns, held at the ends.
-#[must_use]
-pub fn interpolate(samples: &[(u64, Joints)], t: u64) -> Joints {
-    let i = samples.partition_point(|(s, _)| *s <= t);
-    match (
-        i.checked_sub(1).and_then(|j| samples.get(j)),
-        samples.get(i),
-    ) {
-        (Some((t0, q0)), Some((t1, q1))) => {
-            let w = (t - t0) as f64 / (t1 - t0) as f64;
-            q0 + (q1 - q0) * w
-        }
-        (Some((_, q)), None) | (None, Some((_, q))) => *q,
-        (None, None) => Joints::zeros(),
-    }
 }
 
 fn f32s(q: &Joints) -> [f32; 4] {

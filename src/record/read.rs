@@ -88,6 +88,23 @@ impl Recorded {
     }
 }
 
+/// `samples` (sorted by stamp) linearly interpolated at `t` ns, held at the ends.
+#[must_use]
+pub fn interpolate(samples: &[(u64, Joints)], t: u64) -> Joints {
+    let i = samples.partition_point(|(s, _)| *s <= t);
+    match (
+        i.checked_sub(1).and_then(|j| samples.get(j)),
+        samples.get(i),
+    ) {
+        (Some((t0, q0)), Some((t1, q1))) => {
+            let w = (t - t0) as f64 / (t1 - t0) as f64;
+            q0 + (q1 - q0) * w
+        }
+        (Some((_, q)), None) | (None, Some((_, q))) => *q,
+        (None, None) => Joints::zeros(),
+    }
+}
+
 fn joints(v: &[f64], what: &str, stamp: u64) -> Result<Joints> {
     if v.len() < 4 || v[..4].iter().any(|x| !x.is_finite()) {
         bail!("a {what} message at {stamp} ns has no 4 finite joint values");

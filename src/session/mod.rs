@@ -666,8 +666,9 @@ impl Session {
             .context("cannot render the camera image")?
             .image;
         // Recorded (and shown live) at the task's time, as the probe records its views.
-        if let (Some(rec), Some(st)) = (self.recorder.as_mut(), self.state) {
-            let stamp = st.start_ns + (st.t.max(0.0) * 1e9).round() as u64;
+        if let Some(stamp) = self.state.and_then(|st| self.stamp(st.t))
+            && let Some(rec) = self.recorder.as_mut()
+        {
             let rgb = crate::tasks::probe::bgr_to_rgb(&image);
             let jpeg = crate::tasks::probe::jpeg(&rgb, image.width, image.height)?;
             rec.record_image(stamp, "jpeg", jpeg)

@@ -14,6 +14,7 @@ use arm_core::{ArmModel, Joints, forward};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::record::read::interpolate;
 use crate::session::{Session, Task};
 use crate::tasks::spec::{CONTROL_RATE_HZ, Tracking};
 
@@ -53,8 +54,8 @@ impl Default for ReplayTask {
 pub struct ReplayPlan {
     /// The episode's task text.
     pub task: String,
-    /// The taught angles, `(s from the episode's start, q)`.
-    pub taught: Vec<(f64, Joints)>,
+    /// The taught angles, `(ns from the episode's start, q)`.
+    pub taught: Vec<(u64, Joints)>,
     /// The smoothed path at the control rate, `(s from its start, state)`.
     pub path: Vec<(f64, JointState)>,
     /// Knots of the spline.
@@ -94,32 +95,35 @@ pub struct ReplayReport {
     pub replay_recording: Option<String>,
 }
 
-/// The taught angles at `t` (linear between samples).
-fn taught_at(taught: &[(f64, Joints)], t: f64) -> Joints {
-    let k = taught.partition_point(|(s, _)| *s <= t);
-    match (k.checked_sub(1).and_then(|i| taught.get(i)), taught.get(k)) {
-        (Some(a), Some(b)) if b.0 > a.0 => a.1 + (b.1 - a.1) * ((t - a.0) / (b.0 - a.0)),
-        (Some(a), _) => a.1,
-        (None, Some(b)) => b.1,
-        (None, None) => Joints::zeros(),
-    }
+/// The taught angles at `t` s from the episode's start (linear between samples).
+fn taught_at(taught: &[(u64, Joints)], t: f64) -> Joints {
+    interpolate(taught, secs_to_ns(t))
 }
 
-/// Smooth `taught` (`(s, q)`, sorted, spanning at least two windows): the averages over
+fn secs_to_ns(t: f64) -> u64 {
+    (t.max(0.0) * 1e9).round() as u64
+}
+
+fn ns_to_secs(t: u64) -> f64 {
+    t as f64 / 1e9
+}
+
+/// Smooth `taught` (`(ns from the episode's start, q)`, sorted, spanning at least two
+/// windows): the averages over
 /// windows of about `knot_s` centred on evenly spaced knots, the spline through them at
 /// rest at both ends, traversed at `speed`, sampled at the control rate.
 ///
 /// # Errors
 /// Too short or too long a path, a spline that cannot be made.
 pub fn smooth(
-    taught: &[(f64, Joints)],
+    taught: &[(u64, Joints)],
     knot_s: f64,
     speed: f64,
 ) -> Result<(Vec<(f64, JointState)>, usize)> {
     let (Some(first), Some(last)) = (taught.first(), taught.last()) else {
         bail!("the episode has no samples");
     };
-    let span = last.0 - first.0;
+    let span = ns_to_secs(last.0 - first.0);
     if span < 2.0 * knot_s {
         bail!(
             "the episode lasts {span:.2} s, shorter than two smoothing windows of {knot_s} s; teach a longer one or give a smaller knot_s"
@@ -135,11 +139,11 @@ pub fn smooth(
     let step = span / segments as f64;
     let knots: Vec<Joints> = (0..=segments)
         .map(|k| {
-            let tk = first.0 + k as f64 * step;
+            let tk = ns_to_secs(first.0) + k as f64 * step;
             // A triangular window reaching the neighbouring knots.
             let (sum, weight) = taught
                 .iter()
-                .map(|(t, q)| (q, 1.0 - (t - tk).abs() / step))
+                .map(|(t, q)| (q, 1.0 - (ns_to_secs(*t) - tk).abs() / step))
                 .filter(|(_, w)| *w > 0.0)
                 .fold((Joints::zeros(), 0.0), |(s, ws), (q, w)| {
                     (s + q * w, ws + w)
@@ -219,10 +223,7 @@ impl Task for ReplayTask {
         let Some(t0) = states.first().map(|s| s.0) else {
             bail!("episode: episode {} has no joint states", self.episode);
         };
-        let taught: Vec<(f64, Joints)> = states
-            .iter()
-            .map(|(t, m)| ((t - t0) as f64 / 1e9, m.position))
-            .collect();
+        let taught: Vec<(u64, Joints)> = states.iter().map(|(t, m)| (t - t0, m.position)).collect();
         let (path, knots) = smooth(&taught, self.knot_s, self.speed)?;
         for (t, s) in &path {
             model.check_limits(&s.q).with_context(|| {
@@ -284,7 +285,7 @@ impl Task for ReplayTask {
             episode: self.episode,
             task: plan.task,
             taught_samples: plan.taught.len(),
-            taught_seconds: plan.taught.last().map_or(0.0, |s| s.0),
+            taught_seconds: plan.taught.last().map_or(0.0, |s| ns_to_secs(s.0)),
             replay_seconds: plan.path.last().map_or(0.0, |s| s.0),
             speed: self.speed,
             knots: plan.knots,
@@ -337,11 +338,8 @@ mod tests {
 
     #[test]
     fn smoothing_takes_the_encoder_steps_out_and_keeps_the_path() {
-        let taught: Vec<(f64, Joints)> = (0..=500)
-            .map(|i| {
-                let t = i as f64 / 50.0;
-                (t, quantised(clean(t)))
-            })
+        let taught: Vec<(u64, Joints)> = (0..=500)
+            .map(|i| (i * 20_000_000, quantised(clean(i as f64 / 50.0))))
             .collect();
         let (path, knots) = smooth(&taught, 0.1, 1.0).unwrap();
         assert_eq!(knots, 101);

@@ -21,20 +21,13 @@ fn messages(path: &Path) -> Vec<(String, u64, Vec<u8>)> {
     v
 }
 
-/// The tip positions of `/tip_pose` (geometry_msgs/PoseStamped, CDR): the point follows
-/// the header (stamp 8 bytes, frame id as a CDR string), aligned to 8.
+/// The tip positions of `/tip_pose` (geometry_msgs/PoseStamped) stamped within `range`.
 fn tips(msgs: &[(String, u64, Vec<u8>)], range: std::ops::RangeInclusive<u64>) -> Vec<[f64; 3]> {
     msgs.iter()
         .filter(|m| m.0 == "/tip_pose" && range.contains(&m.1))
         .map(|(_, _, d)| {
-            let body = &d[4..];
-            let len = u32::from_le_bytes(body[8..12].try_into().unwrap()) as usize;
-            let mut off = 12 + len;
-            off = off.div_ceil(8) * 8;
-            let f = |k: usize| {
-                f64::from_le_bytes(body[off + 8 * k..off + 8 * k + 8].try_into().unwrap())
-            };
-            [f(0), f(1), f(2)]
+            let p: arm::record::msgs::PoseStamped = cdr::deserialize(d).expect("a pose");
+            [p.pose.position.x, p.pose.position.y, p.pose.position.z]
         })
         .collect()
 }
